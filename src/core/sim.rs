@@ -1,0 +1,1 @@
+//! A simulated cell with ground truth.

@@ -1,0 +1,21 @@
+//! `scpcal`: on-site sensor-center-position (SCP) calibration for a robot cell that carries a
+//! laser line sensor on its flange, after Jeong & Kang (1998), with a maximum-likelihood
+//! estimator that goes past the seed paper's.
+//!
+//! # Layout
+//! The folders follow the architecture: a pure core, the formats and devices around it, the
+//! campaign engine and operator interface on top.
+//!
+//! - [`core`]: pure math, no I/O and no async.
+//!   - [`core::pose`]: rigid transforms, the `Trans·Rz·Ry·Rx` pose convention, mm/degree edges.
+//!   - [`core::robot`]: serial chains in standard or modified DH, forward kinematics and the
+//!     derivatives of the flange pose with respect to every kinematic parameter.
+//!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
+//!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
+//!     its derivatives.
+//!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
+//! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`cli`]: the commands behind `src/main.rs`.
+pub mod cli;
+pub mod core;
+pub mod format;
