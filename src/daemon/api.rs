@@ -1,0 +1,183 @@
+//! The campaign engine's interface: the commands it takes, the status it shows and the events
+//! it streams. The operator server translates its wire protocol (`protocol/operator.md`) into
+//! these; the engine never sees a socket.
+
+use serde::{Deserialize, Serialize};
+
+/// What an operator can ask the engine to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Command {
+    /// Current state of the engine, devices and campaign.
+    Status,
+    /// Start a new campaign from the named `[campaigns.NAME]` section of the configuration
+    /// (the default campaign when absent). Moves the robot.
+    Start {
+        #[serde(default)]
+        campaign: Option<String>,
+    },
+    /// The jig has been moved to the next placement: go on measuring. Moves the robot.
+    Continue,
+    /// Stop any motion now and end the campaign, keeping every sample taken.
+    Abort,
+    /// Continue a paused or interrupted campaign from its next pose. Moves the robot.
+    Resume,
+    /// The last identification result of the current (or named) campaign.
+    Result {
+        #[serde(default)]
+        campaign: Option<String>,
+    },
+    /// Make the current result the active calibration. Changes the active calibration.
+    Accept,
+    /// Discard the current result.
+    Reject,
+    /// Accepted calibrations, newest first, with the active one marked.
+    History,
+    /// Make an earlier accepted calibration active again. Changes the active calibration.
+    Rollback { calibration: String },
+    /// Record the robot's current joints as the taught pose of a placement.
+    Teach { placement: String },
+    /// A short check of the active calibration against the jig. Moves the robot.
+    Verify,
+}
+
+impl Command {
+    /// The name used on the wire.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::Status => "status",
+            Command::Start { .. } => "start",
+            Command::Continue => "continue",
+            Command::Abort => "abort",
+            Command::Resume => "resume",
+            Command::Result { .. } => "result",
+            Command::Accept => "accept",
+            Command::Reject => "reject",
+            Command::History => "history",
+            Command::Rollback { .. } => "rollback",
+            Command::Teach { .. } => "teach",
+            Command::Verify => "verify",
+        }
+    }
+
+    /// Whether the command needs the operator token when one is configured: everything that
+    /// moves the robot, changes the active calibration or decides a campaign's outcome.
+    /// `abort` is deliberately exempt: stopping the robot must never wait for a password.
+    pub fn needs_token(&self) -> bool {
+        !matches!(
+            self,
+            Command::Status | Command::Result { .. } | Command::History | Command::Abort
+        )
+    }
+}
+
+/// Where a campaign is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Checking devices, limits and that the first pose sees the jig.
+    Preflight,
+    /// Moving, settling, triggering, extracting: taking samples.
+    Measuring,
+    /// All poses of a placement are done; the operator must move the jig and `continue`.
+    WaitingForJig,
+    /// Stopped by a fault; `resume` after it clears.
+    Paused,
+    /// Found unfinished at start-up; `resume` to continue.
+    Interrupted,
+    /// Running the identification.
+    Identifying,
+    /// A result waits for `accept` or `reject`.
+    AwaitingDecision,
+    Accepted,
+    Rejected,
+    Aborted,
+    Failed,
+}
+
+impl Phase {
+    /// A finished campaign takes no more commands but `result`.
+    pub fn is_terminal(self) -> bool {
+        matches!(
+            self,
+            Phase::Accepted | Phase::Rejected | Phase::Aborted | Phase::Failed
+        )
+    }
+}
+
+/// A snapshot of the engine, as `status` returns it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Status {
+    pub robot: String,
+    pub sensor: String,
+    pub campaign: Option<CampaignStatus>,
+    /// Id of the active calibration, if any.
+    pub active_calibration: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CampaignStatus {
+    pub id: String,
+    pub name: String,
+    pub phase: Phase,
+    /// Placement being measured (0-based) and its name.
+    pub placement: usize,
+    pub placement_name: String,
+    pub placements: usize,
+    /// Samples saved so far, and planned in all.
+    pub samples: usize,
+    pub planned: usize,
+    /// Why the campaign is paused, failed or interrupted.
+    pub reason: Option<String>,
+}
+
+/// What subscribers are told as it happens.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    Phase {
+        campaign: String,
+        phase: Phase,
+        reason: Option<String>,
+    },
+    /// A sample was saved to disk.
+    Sample {
+        campaign: String,
+        id: String,
+        samples: usize,
+        planned: usize,
+    },
+    /// A pose was given up after its retakes.
+    Skipped {
+        campaign: String,
+        pose: String,
+        reason: String,
+    },
+    Device {
+        robot: String,
+        sensor: String,
+    },
+    Result {
+        campaign: String,
+        summary: String,
+    },
+}
+
+/// Why the engine refused or failed a command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "code", content = "message", rename_all = "snake_case")]
+pub enum EngineError {
+    /// The command does not fit the current phase (e.g. `continue` while measuring).
+    #[error("not now: {0}")]
+    WrongPhase(String),
+    #[error("unknown: {0}")]
+    NotFound(String),
+    #[error("device: {0}")]
+    Device(String),
+    #[error("storage: {0}")]
+    Storage(String),
+    #[error("invalid: {0}")]
+    Invalid(String),
+    #[error("the engine is shutting down")]
+    ShuttingDown,
+}

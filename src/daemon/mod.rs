@@ -1,0 +1,8 @@
+//! The daemon: configuration, the campaign engine, persistence and the operator interface.
+//!
+//! - [`api`]: commands, status, events and errors of the campaign engine.
+//! - [`handle`]: the channel between the operator server and the engine.
+//! - [`atomic`]: crash-safe file replacement used by every persisted file.
+pub mod api;
+pub mod atomic;
+pub mod handle;
