@@ -2,7 +2,9 @@
 //!
 //! - [`api`]: commands, status, events and errors of the campaign engine.
 //! - [`handle`]: the channel between the operator server and the engine.
+//! - [`config`]: the TOML configuration, parsed then validated.
 //! - [`atomic`]: crash-safe file replacement used by every persisted file.
 pub mod api;
 pub mod atomic;
+pub mod config;
 pub mod handle;

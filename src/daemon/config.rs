@@ -1,0 +1,804 @@
+//! The daemon's configuration file (`config/scpcal.toml` is the documented example).
+//!
+//! Two stages, as ripgrep does it: [`RawConfig`] mirrors the file exactly (serde, unknown keys
+//! refused), then [`Settings::from_raw`] checks everything that involves more than one field and
+//! builds the typed settings the daemon runs on. Every error names the file, the line and the
+//! field (`scpcal.toml:42: campaigns.default.placements[1].poses[3]: joint 5 = 200° is outside
+//! its limits [-120, 120]`).
+
+use crate::core::fov::SensorFov;
+use crate::core::identify::ParamId;
+use crate::core::jig::{Jig, JigString, StringId};
+use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
+use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
+use crate::core::sim::SimConfig;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// The file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    pub robot: RawRobot,
+    pub jig: RawJig,
+    pub sensor: RawSensor,
+    pub state: RawState,
+    #[serde(default)]
+    pub noise: NoiseFigures,
+    #[serde(default)]
+    pub estimator: RawEstimator,
+    #[serde(default)]
+    pub campaign: CampaignDefaults,
+    #[serde(default)]
+    pub campaigns: BTreeMap<String, RawCampaign>,
+    /// The simulated cell `mock-cell` and `demo` serve (absent: the built-in default cell).
+    #[serde(default)]
+    pub sim: Option<SimConfig>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRobot {
+    pub convention: DhConvention,
+    /// Nominal DH parameters, mm and degrees, base to flange.
+    pub joints: Vec<DhJointDeg>,
+    /// Software joint limits, degrees; no move outside them ever reaches the controller.
+    pub joint_min_deg: Vec<f64>,
+    pub joint_max_deg: Vec<f64>,
+    /// Speed cap for every move, percent of the controller's maximum.
+    pub max_speed_percent: f64,
+    /// Speed used for calibration moves (at most `max_speed_percent`).
+    #[serde(default = "default_speed")]
+    pub speed_percent: f64,
+}
+
+fn default_speed() -> f64 {
+    10.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawJig {
+    /// Side `a` of the triangle, mm.
+    pub side: f64,
+    /// Height `h` of the prism, mm.
+    pub height: f64,
+    /// Measured string end points in `{J}` (from-end, to-end), mm, keyed `A Bp B Cp C`.
+    #[serde(default)]
+    pub strings: Option<BTreeMap<String, [[f64; 3]; 2]>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSensor {
+    /// Must be `trans-rz-ry-rx`: stated so that nobody reads the pose in another convention.
+    pub pose_convention: String,
+    /// Nominal `t_flange_sensor`, mm and degrees.
+    pub nominal: Pose6,
+    #[serde(default)]
+    pub fov: SensorFov,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawState {
+    /// Where campaigns, results and the active calibration live (systemd: `StateDirectory=`).
+    pub directory: PathBuf,
+}
+
+/// The noise figures the estimator weights with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseFigures {
+    /// Sensor noise per coordinate, mm.
+    pub sensor_sigma_mm: f64,
+    /// Joint-reading noise, degrees.
+    pub joint_sigma_deg: f64,
+}
+
+impl Default for NoiseFigures {
+    fn default() -> Self {
+        NoiseFigures {
+            sensor_sigma_mm: 0.05,
+            joint_sigma_deg: 0.002,
+        }
+    }
+}
+
+/// Which estimator the campaign's identification uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    #[default]
+    Ml,
+    Seed,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawEstimator {
+    pub method: Method,
+    /// Parameters to identify: `x y z rx ry rz`, `theta<N>`, `d<N>`, `a<N>`, `alpha<N>`.
+    pub params: Vec<String>,
+    /// Preflight fails when the planned poses predict a worse SCP origin std than this, mm.
+    pub target_sensor_std_mm: Option<f64>,
+}
+
+impl Default for RawEstimator {
+    fn default() -> Self {
+        RawEstimator {
+            method: Method::Ml,
+            params: Pose6::NAMES.iter().map(|s| s.to_string()).collect(),
+            target_sensor_std_mm: None,
+        }
+    }
+}
+
+/// Settings shared by every campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CampaignDefaults {
+    /// The campaign `start` runs when none is named.
+    pub default: String,
+    /// Retakes of a pose whose measurement fails the quality gate before it is skipped.
+    pub retakes: u32,
+    /// A sample is refused when the two `h1` estimates of its jig pose differ by more, mm.
+    pub max_h1_disagreement_mm: f64,
+}
+
+impl Default for CampaignDefaults {
+    fn default() -> Self {
+        CampaignDefaults {
+            default: "default".into(),
+            retakes: 2,
+            max_h1_disagreement_mm: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawCampaign {
+    pub placements: Vec<RawPlacement>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlacement {
+    pub name: String,
+    /// Explicit poses, joint readings in degrees.
+    #[serde(default)]
+    pub poses: Option<Vec<Vec<f64>>>,
+    /// Or poses generated around a taught pose.
+    #[serde(default)]
+    pub generate: Option<RawGenerate>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGenerate {
+    /// The taught pose, degrees.
+    pub taught: Vec<f64>,
+    /// Joints (1-based) moved around it.
+    pub moved_joints: Vec<usize>,
+    /// Half-range of each moved joint, degrees.
+    pub range_deg: Vec<f64>,
+    /// Poses to measure.
+    pub count: usize,
+    /// Candidates drawn before the plan picks `count` of them.
+    #[serde(default = "default_candidates")]
+    pub candidates: usize,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_candidates() -> usize {
+    500
+}
+
+/// Joint limits and speed cap, checked before any move reaches a controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionLimits {
+    pub joint_min_deg: Vec<f64>,
+    pub joint_max_deg: Vec<f64>,
+    pub max_speed_percent: f64,
+}
+
+impl MotionLimits {
+    /// The first joint outside its limits, if any: (1-based joint, value, min, max).
+    pub fn violation(&self, joints_deg: &[f64]) -> Option<(usize, f64, f64, f64)> {
+        joints_deg
+            .iter()
+            .zip(self.joint_min_deg.iter().zip(&self.joint_max_deg))
+            .enumerate()
+            .find(|(_, (q, (lo, hi)))| !(q.is_finite() && **q >= **lo && **q <= **hi))
+            .map(|(i, (q, (lo, hi)))| (i + 1, *q, *lo, *hi))
+    }
+}
+
+/// How a placement's poses are obtained.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PoseSource {
+    Explicit(Vec<Vec<f64>>),
+    Generated(GenerateSettings),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GenerateSettings {
+    pub taught_deg: Vec<f64>,
+    pub moved_joints: Vec<usize>,
+    pub range_deg: Vec<f64>,
+    pub count: usize,
+    pub candidates: usize,
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacementSettings {
+    pub name: String,
+    pub poses: PoseSource,
+}
+
+/// The validated settings the daemon runs on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub raw: RawConfig,
+    pub robot_nominal: RobotModel,
+    pub limits: MotionLimits,
+    pub speed_percent: f64,
+    pub jig: Jig,
+    pub t_flange_sensor_nominal: PoseParams,
+    pub fov: SensorFov,
+    pub state_dir: PathBuf,
+    pub noise: NoiseFigures,
+    pub method: Method,
+    pub params: Vec<ParamId>,
+    pub campaigns: BTreeMap<String, Vec<PlacementSettings>>,
+    pub sim: SimConfig,
+}
+
+/// One step of a path into the file: a key or an array index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PathSeg {
+    Key(String),
+    Index(usize),
+}
+
+fn key(s: &str) -> PathSeg {
+    PathSeg::Key(s.to_string())
+}
+
+/// A field path such as `campaigns.default.placements[1].poses[3]`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct FieldPath(pub Vec<PathSeg>);
+
+impl fmt::Display for FieldPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, s) in self.0.iter().enumerate() {
+            match s {
+                PathSeg::Key(k) if i == 0 => write!(f, "{k}")?,
+                PathSeg::Key(k) => write!(f, ".{k}")?,
+                PathSeg::Index(n) => write!(f, "[{n}]")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+impl FieldPath {
+    fn at(items: &[PathSeg]) -> Self {
+        FieldPath(items.to_vec())
+    }
+}
+
+/// A configuration error: which file, where, what.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {message}")]
+    Read { file: String, message: String },
+    #[error("{file}:{line}: {field}{sep}{message}", sep = if field.is_empty() { "" } else { ": " })]
+    Invalid {
+        file: String,
+        /// 1-based line, 0 when unknown.
+        line: usize,
+        field: String,
+        message: String,
+    },
+}
+
+/// Reads and validates a configuration file.
+pub fn load(path: &Path) -> Result<Settings, ConfigError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| ConfigError::Read {
+        file: file.clone(),
+        message: e.to_string(),
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| ConfigError::Invalid {
+        file: file.clone(),
+        line: 0,
+        field: String::new(),
+        message: format!(
+            "not UTF-8 (first bad byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ),
+    })?;
+    parse(&text, &file)
+}
+
+/// Parses and validates configuration text; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<Settings, ConfigError> {
+    let invalid = |line: usize, field: String, message: String| ConfigError::Invalid {
+        file: file.to_string(),
+        line,
+        field,
+        message,
+    };
+    let doc = toml_edit::ImDocument::parse(text).map_err(|e| {
+        let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(0);
+        invalid(line, String::new(), first_line(e.message()))
+    })?;
+    let de = toml::Deserializer::new(text);
+    let raw: RawConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.into_inner();
+        let line = inner.span().map(|s| line_of(text, s.start)).unwrap_or(0);
+        let field = if field == "." { String::new() } else { field };
+        invalid(line, field, first_line(inner.message()))
+    })?;
+    Settings::from_raw(raw).map_err(|(path, message)| {
+        let line = span_of(&doc, &path.0)
+            .map(|s| line_of(text, s))
+            .unwrap_or(0);
+        invalid(line, path.to_string(), message)
+    })
+}
+
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or("").trim().to_string()
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|b| **b == b'\n')
+        .count()
+        + 1
+}
+
+/// Byte offset of the item at `path` in the document (the deepest part of it that exists).
+fn span_of(doc: &toml_edit::ImDocument<&str>, path: &[PathSeg]) -> Option<usize> {
+    let mut item: &toml_edit::Item = doc.as_item();
+    let mut best = None;
+    for seg in path {
+        let next = match seg {
+            PathSeg::Key(k) => item.get(k.as_str()),
+            PathSeg::Index(i) => item.get(*i),
+        };
+        match next {
+            Some(n) => {
+                item = n;
+                if let Some(s) = item.span() {
+                    best = Some(s.start);
+                } else if let Some(s) = item
+                    .as_table_like()
+                    .and_then(|_| item.as_table())
+                    .and_then(|t| t.span())
+                {
+                    best = Some(s.start);
+                }
+            }
+            None => break,
+        }
+    }
+    best
+}
+
+type Problem = (FieldPath, String);
+
+fn finite(path: &[PathSeg], what: &str, v: f64) -> Result<(), Problem> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err((
+            FieldPath::at(path),
+            format!("{what} must be a finite number"),
+        ))
+    }
+}
+
+impl Settings {
+    /// Cross-field validation of a parsed file.
+    pub fn from_raw(raw: RawConfig) -> Result<Settings, Problem> {
+        let n = raw.robot.joints.len();
+        let robot_path = [key("robot")];
+        if n == 0 {
+            return Err((
+                FieldPath::at(&[key("robot"), key("joints")]),
+                "at least one joint is needed".into(),
+            ));
+        }
+        for (i, j) in raw.robot.joints.iter().enumerate() {
+            for (name, v) in [
+                ("theta_offset", j.theta_offset),
+                ("d", j.d),
+                ("a", j.a),
+                ("alpha", j.alpha),
+            ] {
+                finite(
+                    &[key("robot"), key("joints"), PathSeg::Index(i), key(name)],
+                    name,
+                    v,
+                )?;
+            }
+        }
+        for (field, limits) in [
+            ("joint_min_deg", &raw.robot.joint_min_deg),
+            ("joint_max_deg", &raw.robot.joint_max_deg),
+        ] {
+            if limits.len() != n {
+                return Err((
+                    FieldPath::at(&[key("robot"), key(field)]),
+                    format!("has {} entries, the robot has {n} joints", limits.len()),
+                ));
+            }
+        }
+        for (i, (lo, hi)) in raw
+            .robot
+            .joint_min_deg
+            .iter()
+            .zip(&raw.robot.joint_max_deg)
+            .enumerate()
+        {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err((
+                    FieldPath::at(&[key("robot"), key("joint_min_deg"), PathSeg::Index(i)]),
+                    format!(
+                        "joint {}: limits [{lo}, {hi}] are not a finite, non-empty range",
+                        i + 1
+                    ),
+                ));
+            }
+        }
+        let speed_ok = |v: f64| v.is_finite() && v > 0.0 && v <= 100.0;
+        if !speed_ok(raw.robot.max_speed_percent) {
+            return Err((
+                FieldPath::at(&[key("robot"), key("max_speed_percent")]),
+                "must be in (0, 100]".into(),
+            ));
+        }
+        if !speed_ok(raw.robot.speed_percent)
+            || raw.robot.speed_percent > raw.robot.max_speed_percent
+        {
+            return Err((
+                FieldPath::at(&[key("robot"), key("speed_percent")]),
+                format!(
+                    "must be in (0, max_speed_percent = {}]",
+                    raw.robot.max_speed_percent
+                ),
+            ));
+        }
+        let _ = robot_path;
+        let robot_nominal = RobotModel {
+            convention: raw.robot.convention,
+            joints: raw.robot.joints.iter().map(|j| DhJoint::from(*j)).collect(),
+        };
+        let limits = MotionLimits {
+            joint_min_deg: raw.robot.joint_min_deg.clone(),
+            joint_max_deg: raw.robot.joint_max_deg.clone(),
+            max_speed_percent: raw.robot.max_speed_percent,
+        };
+
+        let jig = jig_from_raw(&raw.jig)?;
+
+        if raw.sensor.pose_convention != POSE_CONVENTION {
+            return Err((
+                FieldPath::at(&[key("sensor"), key("pose_convention")]),
+                format!("must be \"{POSE_CONVENTION}\" (Trans(x,y,z)·Rz(rz)·Ry(ry)·Rx(rx), mm and degrees)"),
+            ));
+        }
+        if !raw.sensor.nominal.is_finite() {
+            return Err((
+                FieldPath::at(&[key("sensor"), key("nominal")]),
+                "all six numbers must be finite".into(),
+            ));
+        }
+        raw.sensor
+            .fov
+            .validate()
+            .map_err(|e| (FieldPath::at(&[key("sensor"), key("fov")]), e.to_string()))?;
+
+        let noise_ok = |v: f64| v.is_finite() && v > 0.0;
+        if !noise_ok(raw.noise.sensor_sigma_mm) {
+            return Err((
+                FieldPath::at(&[key("noise"), key("sensor_sigma_mm")]),
+                "must be a positive number".into(),
+            ));
+        }
+        if !(raw.noise.joint_sigma_deg.is_finite() && raw.noise.joint_sigma_deg >= 0.0) {
+            return Err((
+                FieldPath::at(&[key("noise"), key("joint_sigma_deg")]),
+                "must be zero or positive".into(),
+            ));
+        }
+
+        let mut params = Vec::new();
+        for (i, p) in raw.estimator.params.iter().enumerate() {
+            let id = ParamId::parse(p, &robot_nominal).map_err(|m| {
+                (
+                    FieldPath::at(&[key("estimator"), key("params"), PathSeg::Index(i)]),
+                    m,
+                )
+            })?;
+            if params.contains(&id) {
+                return Err((
+                    FieldPath::at(&[key("estimator"), key("params"), PathSeg::Index(i)]),
+                    format!("`{p}` is listed twice"),
+                ));
+            }
+            params.push(id);
+        }
+        if params.is_empty() {
+            return Err((
+                FieldPath::at(&[key("estimator"), key("params")]),
+                "name at least one parameter".into(),
+            ));
+        }
+        if let Some(t) = raw.estimator.target_sensor_std_mm {
+            if !noise_ok(t) {
+                return Err((
+                    FieldPath::at(&[key("estimator"), key("target_sensor_std_mm")]),
+                    "must be a positive number".into(),
+                ));
+            }
+        }
+        if !(raw.campaign.max_h1_disagreement_mm.is_finite()
+            && raw.campaign.max_h1_disagreement_mm > 0.0)
+        {
+            return Err((
+                FieldPath::at(&[key("campaign"), key("max_h1_disagreement_mm")]),
+                "must be a positive number".into(),
+            ));
+        }
+
+        let mut campaigns = BTreeMap::new();
+        for (name, c) in &raw.campaigns {
+            let base = [key("campaigns"), key(name)];
+            campaigns.insert(name.clone(), campaign_from_raw(&base, c, &limits)?);
+        }
+        if !campaigns.contains_key(&raw.campaign.default) {
+            return Err((
+                FieldPath::at(&[key("campaign"), key("default")]),
+                format!(
+                    "no campaign named `{}` under [campaigns]",
+                    raw.campaign.default
+                ),
+            ));
+        }
+
+        Ok(Settings {
+            robot_nominal,
+            limits,
+            speed_percent: raw.robot.speed_percent,
+            jig,
+            t_flange_sensor_nominal: raw.sensor.nominal.to_params(),
+            fov: raw.sensor.fov,
+            state_dir: raw.state.directory.clone(),
+            noise: raw.noise,
+            method: raw.estimator.method,
+            params,
+            campaigns,
+            sim: raw.sim.clone().unwrap_or_default(),
+            raw,
+        })
+    }
+}
+
+fn jig_from_raw(raw: &RawJig) -> Result<Jig, Problem> {
+    let path = |k: &str| FieldPath::at(&[key("jig"), key(k)]);
+    let ideal = Jig::ideal(raw.side, raw.height).map_err(|e| (path("side"), e.to_string()))?;
+    let Some(strings) = &raw.strings else {
+        return Ok(ideal);
+    };
+    let mut out: [JigString; 5] = ideal.strings;
+    for k in strings.keys() {
+        if StringId::from_key(k).is_none() {
+            return Err((
+                path("strings"),
+                format!("unknown string `{k}` (expected A, Bp, B, Cp, C)"),
+            ));
+        }
+    }
+    for id in StringId::ALL {
+        let [f, t] = strings
+            .get(id.key())
+            .ok_or_else(|| (path("strings"), format!("string {} is missing", id.key())))?;
+        out[id.index()] = JigString {
+            from_jig: nalgebra::Point3::new(f[0], f[1], f[2]),
+            to_jig: nalgebra::Point3::new(t[0], t[1], t[2]),
+        };
+    }
+    Jig::measured(raw.side, raw.height, out).map_err(|e| (path("strings"), e.to_string()))
+}
+
+fn campaign_from_raw(
+    base: &[PathSeg],
+    c: &RawCampaign,
+    limits: &MotionLimits,
+) -> Result<Vec<PlacementSettings>, Problem> {
+    let n = limits.joint_min_deg.len();
+    let mut out = Vec::new();
+    if c.placements.is_empty() {
+        let mut p = base.to_vec();
+        p.push(key("placements"));
+        return Err((FieldPath(p), "at least one placement is needed".into()));
+    }
+    for (i, p) in c.placements.iter().enumerate() {
+        let mut at = base.to_vec();
+        at.extend([key("placements"), PathSeg::Index(i)]);
+        if out.iter().any(|o: &PlacementSettings| o.name == p.name) || p.name.trim().is_empty() {
+            let mut f = at.clone();
+            f.push(key("name"));
+            return Err((
+                FieldPath(f),
+                format!("placement name `{}` is empty or used twice", p.name),
+            ));
+        }
+        let check_pose = |field: &[PathSeg], q: &[f64]| -> Result<(), Problem> {
+            if q.len() != n {
+                return Err((
+                    FieldPath::at(field),
+                    format!("has {} joints, the robot has {n}", q.len()),
+                ));
+            }
+            if let Some((j, v, lo, hi)) = limits.violation(q) {
+                return Err((
+                    FieldPath::at(field),
+                    format!("joint {j} = {v}° is outside its limits [{lo}, {hi}]"),
+                ));
+            }
+            Ok(())
+        };
+        let poses = match (&p.poses, &p.generate) {
+            (Some(poses), None) => {
+                if poses.is_empty() {
+                    let mut f = at.clone();
+                    f.push(key("poses"));
+                    return Err((FieldPath(f), "no poses listed".into()));
+                }
+                for (k, q) in poses.iter().enumerate() {
+                    let mut f = at.clone();
+                    f.extend([key("poses"), PathSeg::Index(k)]);
+                    check_pose(&f, q)?;
+                }
+                PoseSource::Explicit(poses.clone())
+            }
+            (None, Some(g)) => {
+                let mut f = at.clone();
+                f.push(key("generate"));
+                let mut taught = f.clone();
+                taught.push(key("taught"));
+                check_pose(&taught, &g.taught)?;
+                let joints_ok = g.moved_joints.len() == g.range_deg.len()
+                    && !g.moved_joints.is_empty()
+                    && g.moved_joints.iter().all(|j| (1..=n).contains(j))
+                    && g.range_deg.iter().all(|r| r.is_finite() && *r > 0.0);
+                if !joints_ok {
+                    return Err((
+                        FieldPath(f),
+                        format!("moved_joints (1..={n}) and range_deg (> 0) must be non-empty lists of equal length"),
+                    ));
+                }
+                if g.count < 2 || g.candidates < g.count || g.candidates > 100_000 {
+                    return Err((
+                        FieldPath(f),
+                        format!(
+                            "count must be at least 2 and candidates between count and 100000 (got count {}, candidates {})",
+                            g.count, g.candidates
+                        ),
+                    ));
+                }
+                PoseSource::Generated(GenerateSettings {
+                    taught_deg: g.taught.clone(),
+                    moved_joints: g.moved_joints.clone(),
+                    range_deg: g.range_deg.clone(),
+                    count: g.count,
+                    candidates: g.candidates,
+                    seed: g.seed,
+                })
+            }
+            _ => {
+                return Err((
+                    FieldPath(at),
+                    "give exactly one of `poses` or `generate`".into(),
+                ));
+            }
+        };
+        out.push(PlacementSettings {
+            name: p.name.clone(),
+            poses,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+
+    #[test]
+    fn example_config_loads() {
+        let s = parse(EXAMPLE, "config/scpcal.toml").unwrap();
+        assert_eq!(s.robot_nominal.joint_count(), 6);
+        assert!(s.campaigns.contains_key("default"));
+        assert_eq!(s.params.len(), 6);
+    }
+
+    fn err(text: &str) -> String {
+        parse(text, "t.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_field() {
+        let bad = EXAMPLE.replacen("[state]\n", "[state]\ncolour = \"red\"\n", 1);
+        let e = err(&bad);
+        let line = bad.lines().position(|l| l.starts_with("colour")).unwrap() + 1;
+        assert!(e.starts_with(&format!("t.toml:{line}:")), "{e}");
+        assert!(e.contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_the_field() {
+        let bad = EXAMPLE.replacen(
+            "max_speed_percent = 25.0",
+            "max_speed_percent = \"fast\"",
+            1,
+        );
+        let e = err(&bad);
+        assert!(e.contains("robot.max_speed_percent"), "{e}");
+    }
+
+    #[test]
+    fn pose_outside_limits_is_refused_with_its_line() {
+        let bad = EXAMPLE.replacen(
+            "[0.0, 20.0, 5.0, 10.0, -70.0, 30.0]",
+            "[0.0, 20.0, 5.0, 10.0, -170.0, 30.0]",
+            1,
+        );
+        assert_ne!(bad, EXAMPLE, "the example changed: update this test");
+        let e = err(&bad);
+        assert!(e.contains("joint 5 = -170"), "{e}");
+        assert!(e.contains("campaigns.default.placements[1]"), "{e}");
+        let line = bad.lines().position(|l| l.contains("-170.0, 30.0")).unwrap() + 1;
+        assert!(e.starts_with(&format!("t.toml:{line}:")), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_and_wrong_convention() {
+        assert!(err("robot = [").starts_with("t.toml:1:"));
+        let bad = EXAMPLE.replacen(
+            "pose_convention = \"trans-rz-ry-rx\"",
+            "pose_convention = \"xyz\"",
+            1,
+        );
+        assert!(err(&bad).contains("sensor.pose_convention"));
+        let bad = EXAMPLE.replacen("default = \"default\"", "default = \"nope\"", 1);
+        assert!(err(&bad).contains("no campaign named `nope`"));
+    }
+
+    #[test]
+    fn limits_find_violations() {
+        let l = MotionLimits {
+            joint_min_deg: vec![-10.0, -10.0],
+            joint_max_deg: vec![10.0, 10.0],
+            max_speed_percent: 20.0,
+        };
+        assert_eq!(l.violation(&[0.0, 5.0]), None);
+        assert_eq!(l.violation(&[0.0, 11.0]), Some((2, 11.0, -10.0, 10.0)));
+        assert!(l.violation(&[f64::NAN, 0.0]).is_some());
+    }
+}
