@@ -773,7 +773,11 @@ mod tests {
         let e = err(&bad);
         assert!(e.contains("joint 5 = -170"), "{e}");
         assert!(e.contains("campaigns.default.placements[1]"), "{e}");
-        let line = bad.lines().position(|l| l.contains("-170.0, 30.0")).unwrap() + 1;
+        let line = bad
+            .lines()
+            .position(|l| l.contains("-170.0, 30.0"))
+            .unwrap()
+            + 1;
         assert!(e.starts_with(&format!("t.toml:{line}:")), "{e}");
     }
 

@@ -3,8 +3,10 @@
 //! - [`api`]: commands, status, events and errors of the campaign engine.
 //! - [`handle`]: the channel between the operator server and the engine.
 //! - [`config`]: the TOML configuration, parsed then validated.
+//! - [`store`]: the state directory: campaigns, calibrations, the active calibration.
 //! - [`atomic`]: crash-safe file replacement used by every persisted file.
 pub mod api;
 pub mod atomic;
 pub mod config;
 pub mod handle;
+pub mod store;
