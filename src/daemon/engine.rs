@@ -26,7 +26,9 @@ use crate::devices::sensor::LineSensor;
 use crate::format::dataset::Dataset;
 use serde_json::{json, Value};
 use std::future::Future;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::{broadcast, mpsc};
 
 /// The devices the engine drives.
@@ -80,7 +82,12 @@ pub struct Engine<R, S> {
     current: Option<Current>,
     robot_status: String,
     sensor_status: String,
+    /// Bumped while the loop is alive; the service pings systemd's watchdog only when it moves.
+    heartbeat: Arc<AtomicU64>,
 }
+
+/// How often the engine's loop proves it is alive.
+const HEARTBEAT: Duration = Duration::from_millis(500);
 
 fn storage(e: StoreError) -> EngineError {
     EngineError::Storage(e.to_string())
@@ -98,6 +105,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             current: None,
             robot_status: "not checked".into(),
             sensor_status: "not checked".into(),
+            heartbeat: Arc::new(AtomicU64::new(0)),
         };
         if let Some(id) = engine.store.campaign_ids()?.pop() {
             let mut record = engine.store.load_record(&id)?;
@@ -136,6 +144,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         }
     }
 
+    /// The counter the engine's loop bumps while it is alive.
+    pub fn heartbeat(&self) -> Arc<AtomicU64> {
+        self.heartbeat.clone()
+    }
+
     fn status(&self) -> Status {
         Status {
             robot: self.robot_status.clone(),
@@ -153,6 +166,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     pub async fn run(mut self, mut inbox: EngineInbox, shutdown: impl Future<Output = ()>) {
         tokio::pin!(shutdown);
         self.publish(&inbox);
+        let mut beat = tokio::time::interval(HEARTBEAT);
         loop {
             let phase = self.current.as_ref().map(|c| c.record.phase);
             let busy = matches!(phase, Some(Phase::Preflight | Phase::Measuring | Phase::Identifying));
@@ -166,6 +180,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 tokio::select! {
                     biased;
                     _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
+                    _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); }
                     req = inbox.commands.recv() => match req {
                         Some(req) => self.handle(req, &inbox).await,
                         None => { self.shut_down(&inbox).await; return; }
@@ -199,6 +214,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         };
         let passive = Passive {
             store: &self.store,
+            heartbeat: &self.heartbeat,
             status: Status {
                 robot: self.robot_status.clone(),
                 sensor: self.sensor_status.clone(),
@@ -451,6 +467,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 /// What the engine can answer while a unit of work runs.
 struct Passive<'a> {
     store: &'a Store,
+    heartbeat: &'a AtomicU64,
     status: Status,
 }
 
@@ -464,9 +481,11 @@ enum Raced<T> {
 /// (the future is dropped before this returns, so the caller can send STOP at once).
 async fn race<T>(fut: impl Future<Output = T>, commands: &mut mpsc::Receiver<Request>, passive: &Passive<'_>) -> Raced<T> {
     tokio::pin!(fut);
+    let mut beat = tokio::time::interval(HEARTBEAT);
     loop {
         tokio::select! {
             biased;
+            _ = beat.tick() => { passive.heartbeat.fetch_add(1, Ordering::Relaxed); }
             req = commands.recv() => match req {
                 None => return Raced::Closed,
                 Some(req) if matches!(req.command, Command::Abort) => return Raced::Abort(req),

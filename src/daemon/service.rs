@@ -1,0 +1,161 @@
+//! `scpcal serve`: the process skeleton, in a fixed order (as linkerd2-proxy does it):
+//! configuration, state directory, devices, listeners, engine; then READY to systemd, STATUS
+//! lines while running, watchdog pings only while the engine's loop is alive, and on SIGTERM
+//! a bounded shutdown that stops motion and persists the campaign.
+
+use super::config::{self, ConfigError, Settings};
+use super::engine::{Devices, Engine};
+use super::handle::EngineHandle;
+use super::operator;
+use super::store::{Store, StoreError};
+use crate::devices::robot::{MotionLimits, RobotClient};
+use crate::devices::sensor::SensorClient;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::watch;
+
+/// Why the service could not start or had to stop.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("configuration: {0}")]
+    Setup(String),
+    #[error("state directory: {0}")]
+    Store(#[from] StoreError),
+    #[error("operator port {addr}: {source}")]
+    Bind {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl ServeError {
+    /// Errors a restart cannot fix (systemd's RestartPreventExitStatus covers their code).
+    pub fn is_configuration(&self) -> bool {
+        matches!(self, ServeError::Config(_) | ServeError::Setup(_))
+    }
+}
+
+/// How long SIGTERM may take: stop motion, persist, close.
+const SHUTDOWN_BUDGET: Duration = Duration::from_secs(10);
+
+/// Tells systemd, when run by it (a no-op otherwise).
+fn notify(state: &[sd_notify::NotifyState]) {
+    let _ = sd_notify::notify(false, state);
+}
+
+/// Loads everything and runs until SIGTERM or SIGINT.
+pub async fn serve(config_path: &Path) -> Result<(), ServeError> {
+    let text = std::fs::read_to_string(config_path).map_err(|e| ConfigError::Read {
+        file: config_path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let settings = Arc::new(config::parse(&text, &config_path.display().to_string())?);
+    let (shutdown_tx, shutdown_rx) = watch::channel(false);
+    let signals = tokio::spawn(async move {
+        wait_for_signal().await;
+        let _ = shutdown_tx.send(true);
+    });
+    let result = run(settings, text, shutdown_rx).await;
+    signals.abort();
+    result
+}
+
+/// The service proper, with its shutdown trigger supplied (tests and `demo` use their own).
+pub async fn run(settings: Arc<Settings>, config_text: String, shutdown: watch::Receiver<bool>) -> Result<(), ServeError> {
+    let store = Store::open(&settings.state_dir)?;
+    let limits = MotionLimits {
+        joint_min_deg: settings.limits.joint_min_deg.clone(),
+        joint_max_deg: settings.limits.joint_max_deg.clone(),
+        max_speed_pct: settings.limits.max_speed_percent,
+    };
+    let robot = RobotClient::from_config(&settings.links.robot, limits).map_err(|e| ServeError::Setup(format!("links.robot: {e}")))?;
+    let sensor = SensorClient::from_config(&settings.links.sensor).map_err(|e| ServeError::Setup(format!("links.sensor: {e}")))?;
+    let operator_settings = settings
+        .operator
+        .validate()
+        .map_err(|e| ServeError::Setup(format!("operator: {e}")))?;
+    let listener = tokio::net::TcpListener::bind(operator_settings.listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: operator_settings.listen.to_string(),
+            source,
+        })?;
+    let (handle, inbox) = EngineHandle::channel(64);
+    let engine = Engine::new(settings.clone(), config_text, store, Devices { robot, sensor })?;
+    let heartbeat = engine.heartbeat();
+    let engine_task = tokio::spawn(engine.run(inbox, wait_true(shutdown.clone())));
+    let server = tokio::spawn(operator::serve(listener, operator_settings, handle.clone(), wait_true(shutdown.clone())));
+
+    notify(&[sd_notify::NotifyState::Ready, sd_notify::NotifyState::Status("ready")]);
+    tracing::info!(listen = %settings.operator.listen, state = %settings.state_dir.display(), "scpcal ready");
+    let watchdog = tokio::spawn(watchdog_and_status(handle.clone(), heartbeat));
+
+    let mut down = shutdown.clone();
+    let _ = down.wait_for(|v| *v).await;
+    notify(&[sd_notify::NotifyState::Stopping, sd_notify::NotifyState::Status("stopping")]);
+    tracing::info!("shutting down: stopping motion and persisting");
+    if tokio::time::timeout(SHUTDOWN_BUDGET, engine_task).await.is_err() {
+        tracing::error!("the engine did not stop within {:?}", SHUTDOWN_BUDGET);
+    }
+    let _ = tokio::time::timeout(Duration::from_secs(2), server).await;
+    watchdog.abort();
+    Ok(())
+}
+
+async fn wait_true(mut rx: watch::Receiver<bool>) {
+    let _ = rx.wait_for(|v| *v).await;
+}
+
+/// STATUS lines when the device states change; WATCHDOG=1 only while the engine's heartbeat
+/// is fresh, so a wedged engine gets the service restarted by systemd.
+async fn watchdog_and_status(handle: EngineHandle, heartbeat: Arc<AtomicU64>) {
+    let mut watchdog_usec = 0u64;
+    let enabled = sd_notify::watchdog_enabled(false, &mut watchdog_usec);
+    let period = if enabled {
+        Duration::from_micros(watchdog_usec / 2).max(Duration::from_millis(100))
+    } else {
+        Duration::from_secs(5)
+    };
+    let mut tick = tokio::time::interval(period);
+    let mut last_status = String::new();
+    let mut last_beat = heartbeat.load(Ordering::Relaxed);
+    loop {
+        tick.tick().await;
+        let s = handle.status();
+        let line = format!(
+            "robot: {}, sensor: {}{}",
+            s.robot,
+            s.sensor,
+            s.campaign
+                .as_ref()
+                .map(|c| format!(", campaign {} {:?} {}/{}", c.id, c.phase, c.samples, c.planned))
+                .unwrap_or_default()
+        );
+        if line != last_status {
+            notify(&[sd_notify::NotifyState::Status(&line)]);
+            last_status = line;
+        }
+        let beat = heartbeat.load(Ordering::Relaxed);
+        if enabled && beat != last_beat {
+            notify(&[sd_notify::NotifyState::Watchdog]);
+        }
+        last_beat = beat;
+    }
+}
+
+async fn wait_for_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = match signal(SignalKind::terminate()) {
+        Ok(s) => s,
+        Err(_) => return std::future::pending().await,
+    };
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = tokio::signal::ctrl_c() => {}
+    }
+}
