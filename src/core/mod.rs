@@ -10,6 +10,7 @@ pub mod fov;
 pub mod identify;
 pub mod jig;
 pub mod measurement;
+pub mod plan;
 pub mod pose;
 pub mod robot;
 pub mod sim;

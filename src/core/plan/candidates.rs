@@ -1,0 +1,239 @@
+//! Candidate poses around a taught pose, and an order that keeps joint travel short.
+
+use crate::core::fov::{SensorFov, ViewProblem};
+use crate::core::jig::Jig;
+use crate::core::measurement::predict_all;
+use crate::core::pose::Iso3;
+use crate::core::robot::RobotModel;
+use rand::{Rng, RngExt};
+
+/// How candidates are drawn around a taught pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateSettings {
+    /// Joints moved (0-based).
+    pub moved_joints: Vec<usize>,
+    /// Half-range of the uniform draw per moved joint, radians.
+    pub range_rad: Vec<f64>,
+    /// Candidates wanted.
+    pub count: usize,
+    /// Draws tried before giving up (each must be inside the limits and visible).
+    pub max_draws: usize,
+    /// Joint limits, radians.
+    pub joint_min_rad: Vec<f64>,
+    pub joint_max_rad: Vec<f64>,
+    /// Safety margin on the field of view: mm inside its width and depth range, and this
+    /// fraction more of each string's end kept clear.
+    pub fov_margin_mm: f64,
+    pub string_margin: f64,
+}
+
+/// Why no plan could be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CandidateError {
+    #[error("the taught pose does not see the jig (predicted by the nominal model): {0}")]
+    TaughtNotVisible(ViewProblem),
+    #[error("the taught pose is outside the joint limits at joint {joint}")]
+    TaughtOutsideLimits { joint: usize },
+    #[error("only {found} of {wanted} candidates are inside the limits and predicted to see all five strings after {draws} draws")]
+    TooFewCandidates {
+        found: usize,
+        wanted: usize,
+        draws: usize,
+    },
+    #[error("bad candidate settings: {0}")]
+    Settings(&'static str),
+}
+
+/// The field of view shrunk by the planning margins.
+pub fn shrunk_fov(fov: &SensorFov, margin_mm: f64, string_margin: f64) -> SensorFov {
+    SensorFov {
+        y_half_width_mm: (fov.y_half_width_mm - margin_mm).max(0.0),
+        z_min_mm: fov.z_min_mm + margin_mm,
+        z_max_mm: (fov.z_max_mm - margin_mm).max(fov.z_min_mm + margin_mm),
+        min_incidence_sin: fov.min_incidence_sin,
+        string_end_margin: (fov.string_end_margin + string_margin).min(0.49),
+    }
+}
+
+/// Whether the nominal model predicts that the sensor at joints `q_rad` sees all five strings.
+pub fn predicted_view(
+    robot: &RobotModel,
+    t_flange_sensor: &Iso3,
+    jig: &Jig,
+    t_base_jig: &Iso3,
+    fov: &SensorFov,
+    q_rad: &[f64],
+) -> Result<(), ViewProblem> {
+    let t_base_flange = robot
+        .t_base_flange(q_rad)
+        .map_err(|_| ViewProblem::BadFov("joint readings do not fit the robot"))?;
+    let crossings = predict_all(jig, &(t_base_flange * t_flange_sensor), t_base_jig)
+        .map_err(ViewProblem::Parallel)?;
+    fov.check(&crossings)
+}
+
+/// Draws candidates uniformly around `taught_rad`: each inside the limits and predicted (by
+/// the nominal model, with margins) to see all five strings. The taught pose is not among them.
+#[allow(clippy::too_many_arguments)]
+pub fn draw_candidates<R: Rng + ?Sized>(
+    robot: &RobotModel,
+    t_flange_sensor: &Iso3,
+    jig: &Jig,
+    t_base_jig: &Iso3,
+    fov: &SensorFov,
+    taught_rad: &[f64],
+    settings: &CandidateSettings,
+    rng: &mut R,
+) -> Result<Vec<Vec<f64>>, CandidateError> {
+    let n = robot.joint_count();
+    if settings.moved_joints.len() != settings.range_rad.len()
+        || settings.moved_joints.iter().any(|j| *j >= n)
+        || settings.joint_min_rad.len() != n
+        || settings.joint_max_rad.len() != n
+        || taught_rad.len() != n
+    {
+        return Err(CandidateError::Settings(
+            "joint lists do not match the robot",
+        ));
+    }
+    let inside = |q: &[f64]| {
+        q.iter()
+            .zip(settings.joint_min_rad.iter().zip(&settings.joint_max_rad))
+            .position(|(v, (lo, hi))| !(v >= lo && v <= hi))
+    };
+    if let Some(j) = inside(taught_rad) {
+        return Err(CandidateError::TaughtOutsideLimits { joint: j + 1 });
+    }
+    let fov = shrunk_fov(fov, settings.fov_margin_mm, settings.string_margin);
+    predicted_view(robot, t_flange_sensor, jig, t_base_jig, &fov, taught_rad)
+        .map_err(CandidateError::TaughtNotVisible)?;
+    let mut out = Vec::with_capacity(settings.count);
+    let mut draws = 0;
+    while out.len() < settings.count && draws < settings.max_draws {
+        draws += 1;
+        let mut q = taught_rad.to_vec();
+        for (j, r) in settings.moved_joints.iter().zip(&settings.range_rad) {
+            q[*j] += rng.random_range(-1.0..=1.0) * r;
+        }
+        if inside(&q).is_none()
+            && predicted_view(robot, t_flange_sensor, jig, t_base_jig, &fov, &q).is_ok()
+        {
+            out.push(q);
+        }
+    }
+    if out.len() < settings.count {
+        return Err(CandidateError::TooFewCandidates {
+            found: out.len(),
+            wanted: settings.count,
+            draws,
+        });
+    }
+    Ok(out)
+}
+
+/// Travel time between two poses for a controller that moves all joints together: the largest
+/// single joint move decides.
+pub fn travel(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Orders `poses` to keep the total travel from `start` short: nearest neighbour, then 2-opt
+/// until no reversal helps. Open path (the robot does not return to the start).
+pub fn order_for_short_travel(start: &[f64], mut poses: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut ordered: Vec<Vec<f64>> = Vec::with_capacity(poses.len());
+    let mut at = start.to_vec();
+    while !poses.is_empty() {
+        let (k, _) = poses
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (k, travel(&at, p)))
+            .fold(
+                (0, f64::INFINITY),
+                |best, c| if c.1 < best.1 { c } else { best },
+            );
+        at = poses.swap_remove(k);
+        ordered.push(at.clone());
+    }
+    // 2-opt on the open path start -> ordered[0] -> ... ; reversing ordered[i..=j].
+    let n = ordered.len();
+    let node = |ordered: &Vec<Vec<f64>>, i: isize| -> Vec<f64> {
+        if i < 0 {
+            start.to_vec()
+        } else {
+            ordered[i as usize].clone()
+        }
+    };
+    let mut improved = true;
+    let mut rounds = 0;
+    while improved && rounds < 50 {
+        improved = false;
+        rounds += 1;
+        for i in 0..n {
+            for j in i + 1..n {
+                let before = node(&ordered, i as isize - 1);
+                let old = travel(&before, &ordered[i])
+                    + if j + 1 < n {
+                        travel(&ordered[j], &ordered[j + 1])
+                    } else {
+                        0.0
+                    };
+                let new = travel(&before, &ordered[j])
+                    + if j + 1 < n {
+                        travel(&ordered[i], &ordered[j + 1])
+                    } else {
+                        0.0
+                    };
+                if new + 1e-12 < old {
+                    ordered[i..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+    }
+    ordered
+}
+
+/// Total travel of a path from `start` through `poses`.
+pub fn path_travel(start: &[f64], poses: &[Vec<f64>]) -> f64 {
+    let mut at = start;
+    let mut total = 0.0;
+    for p in poses {
+        total += travel(at, p);
+        at = p;
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn ordering_never_lengthens_the_path() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for _ in 0..50 {
+            let poses: Vec<Vec<f64>> = (0..8)
+                .map(|_| (0..6).map(|_| rng.random_range(-1.0..1.0)).collect())
+                .collect();
+            let start = vec![0.0; 6];
+            let ordered = order_for_short_travel(&start, poses.clone());
+            assert_eq!(ordered.len(), poses.len());
+            for p in &poses {
+                assert!(ordered.contains(p));
+            }
+            assert!(path_travel(&start, &ordered) <= path_travel(&start, &poses) + 1e-12);
+        }
+    }
+
+    #[test]
+    fn fov_margin_shrinks() {
+        let f = shrunk_fov(&SensorFov::default(), 5.0, 0.02);
+        assert_eq!(f.y_half_width_mm, 70.0);
+        assert_eq!(f.z_min_mm, 105.0);
+        assert!(f.string_end_margin > SensorFov::default().string_end_margin);
+    }
+}
