@@ -1,0 +1,2 @@
+//! The one integration-test binary; each module covers one area.
+mod dataset_doc;
