@@ -10,5 +10,6 @@ pub mod identify;
 pub mod jig;
 pub mod measurement;
 pub mod pose;
+pub mod profile;
 pub mod robot;
 pub mod sim;
