@@ -12,5 +12,6 @@ pub mod jig;
 pub mod measurement;
 pub mod plan;
 pub mod pose;
+pub mod profile;
 pub mod robot;
 pub mod sim;
