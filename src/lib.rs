@@ -15,7 +15,11 @@
 //!     its derivatives.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`devices::robot`]: the robot controller seam and the client for `protocol/robot.md`.
+//! - [`mock::robot`]: the robot side of `protocol/robot.md` over TCP or a pty, for tests.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;
 pub mod core;
+pub mod devices;
 pub mod format;
+pub mod mock;

@@ -1,0 +1,2 @@
+//! Device links: the robot controller and the laser line sensor, each behind a trait.
+pub mod robot;

@@ -1,0 +1,523 @@
+//! Link configuration: the serde shape the daemon's config file embeds, and its validation.
+//!
+//! Two stages, as elsewhere in the project: [`RobotLinkConfig`] mirrors the file (integers in
+//! ms, unknown keys refused), [`RobotLinkConfig::validate`] turns it into [`ClientSettings`]
+//! (durations, checked ranges) and names the offending field when it cannot.
+//!
+//! ```toml
+//! request_timeout_ms = 500
+//! [link]
+//! kind = "serial"
+//! port = "/dev/serial/by-id/usb-FTDI_FT232R-if00-port0"
+//! baud = 115200
+//! parity = "none"
+//! [settle]
+//! tolerance_deg = 0.01
+//! ```
+
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+use thiserror::Error;
+
+/// The robot link section of a config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotLinkConfig {
+    /// Where the robot-side program listens.
+    pub link: LinkConfig,
+    /// How long one request may wait for its reply.
+    #[serde(default = "defaults::request_timeout_ms")]
+    pub request_timeout_ms: u64,
+    /// How long one connection attempt (TCP connect or opening the port) may take.
+    #[serde(default = "defaults::connect_timeout_ms")]
+    pub connect_timeout_ms: u64,
+    /// Extra attempts for requests that are safe to repeat (ID, STATE, JOINTS, STOP). A MOVE
+    /// is never repeated.
+    #[serde(default = "defaults::read_retries")]
+    pub read_retries: u32,
+    /// Delays between reconnection attempts.
+    #[serde(default)]
+    pub backoff: Backoff,
+    /// When a move counts as finished.
+    #[serde(default)]
+    pub settle: SettleConfig,
+}
+
+/// TCP or serial, with what each needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum LinkConfig {
+    /// `host:port` of the robot-side program.
+    Tcp { address: String },
+    /// An RS-232 port; use a stable path (`/dev/serial/by-id/...`) so a reconnect after
+    /// an adapter replug finds the same device.
+    Serial {
+        port: String,
+        baud: u32,
+        #[serde(default)]
+        data_bits: DataBits,
+        #[serde(default)]
+        parity: Parity,
+        #[serde(default)]
+        stop_bits: StopBits,
+        #[serde(default)]
+        flow_control: FlowControl,
+    },
+}
+
+/// Data bits per character (5 to 8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum DataBits {
+    Five,
+    Six,
+    Seven,
+    #[default]
+    Eight,
+}
+
+impl TryFrom<u8> for DataBits {
+    type Error = String;
+    fn try_from(bits: u8) -> Result<Self, String> {
+        match bits {
+            5 => Ok(DataBits::Five),
+            6 => Ok(DataBits::Six),
+            7 => Ok(DataBits::Seven),
+            8 => Ok(DataBits::Eight),
+            other => Err(format!("data_bits must be 5, 6, 7 or 8, not {other}")),
+        }
+    }
+}
+
+impl From<DataBits> for u8 {
+    fn from(bits: DataBits) -> u8 {
+        match bits {
+            DataBits::Five => 5,
+            DataBits::Six => 6,
+            DataBits::Seven => 7,
+            DataBits::Eight => 8,
+        }
+    }
+}
+
+/// Stop bits (1 or 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum StopBits {
+    #[default]
+    One,
+    Two,
+}
+
+impl TryFrom<u8> for StopBits {
+    type Error = String;
+    fn try_from(bits: u8) -> Result<Self, String> {
+        match bits {
+            1 => Ok(StopBits::One),
+            2 => Ok(StopBits::Two),
+            other => Err(format!("stop_bits must be 1 or 2, not {other}")),
+        }
+    }
+}
+
+impl From<StopBits> for u8 {
+    fn from(bits: StopBits) -> u8 {
+        match bits {
+            StopBits::One => 1,
+            StopBits::Two => 2,
+        }
+    }
+}
+
+/// Parity bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Parity {
+    #[default]
+    None,
+    Odd,
+    Even,
+}
+
+/// Flow control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlowControl {
+    #[default]
+    None,
+    /// XON/XOFF. Safe with this protocol: bodies are printable ASCII, never 0x11/0x13.
+    Software,
+    /// RTS/CTS.
+    Hardware,
+}
+
+/// Completion criteria for a move, as in the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SettleConfig {
+    /// Every joint within this of the target counts as arrived, degrees.
+    pub tolerance_deg: f64,
+    /// Arrived and not in motion on this many consecutive polls.
+    pub consecutive_reads: u32,
+    /// Pause between polls.
+    pub poll_interval_ms: u64,
+    /// Give up (and send STOP) after this long.
+    pub deadline_ms: u64,
+}
+
+impl Default for SettleConfig {
+    fn default() -> Self {
+        SettleConfig {
+            tolerance_deg: 0.01,
+            consecutive_reads: 3,
+            poll_interval_ms: 20,
+            deadline_ms: 60_000,
+        }
+    }
+}
+
+mod defaults {
+    pub fn request_timeout_ms() -> u64 {
+        500
+    }
+    pub fn connect_timeout_ms() -> u64 {
+        2_000
+    }
+    pub fn read_retries() -> u32 {
+        2
+    }
+}
+
+/// Exponential backoff between reconnection attempts; only valid values can exist.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "BackoffConfig", into = "BackoffConfig")]
+pub struct Backoff {
+    initial: Duration,
+    max: Duration,
+    factor: f64,
+    max_attempts: u32,
+}
+
+/// The file form of [`Backoff`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackoffConfig {
+    /// Delay before the second attempt.
+    pub initial_ms: u64,
+    /// Longest delay between attempts.
+    pub max_ms: u64,
+    /// Growth per attempt, in [1, 10].
+    pub factor: f64,
+    /// Connection attempts before a request fails with a connect error, 1..=1000.
+    pub max_attempts: u32,
+}
+
+/// Why a [`Backoff`] or a config could not be built.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum ConfigError {
+    #[error("{field}: {reason}")]
+    Invalid { field: &'static str, reason: String },
+}
+
+fn invalid(field: &'static str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field,
+        reason: reason.into(),
+    }
+}
+
+/// Longest delay any timing field may ask for; beyond this it is a typo.
+const MAX_DURATION_MS: u64 = 3_600_000;
+
+impl Backoff {
+    pub fn new(
+        initial: Duration,
+        max: Duration,
+        factor: f64,
+        max_attempts: u32,
+    ) -> Result<Self, ConfigError> {
+        let cap = Duration::from_millis(MAX_DURATION_MS);
+        if initial < Duration::from_millis(1) || initial > cap {
+            return Err(invalid("backoff.initial_ms", "must be 1..=3600000 ms"));
+        }
+        if max < initial || max > cap {
+            return Err(invalid(
+                "backoff.max_ms",
+                "must be >= initial_ms and <= 3600000 ms",
+            ));
+        }
+        if !(1.0..=10.0).contains(&factor) {
+            return Err(invalid(
+                "backoff.factor",
+                format!("{factor} is outside [1, 10]"),
+            ));
+        }
+        if !(1..=1000).contains(&max_attempts) {
+            return Err(invalid("backoff.max_attempts", "must be 1..=1000"));
+        }
+        Ok(Backoff {
+            initial,
+            max,
+            factor,
+            max_attempts,
+        })
+    }
+
+    /// The pause before connection attempt `attempt + 1` (attempt counts from 1).
+    pub fn delay_after(&self, attempt: u32) -> Duration {
+        let exponent = attempt.saturating_sub(1).min(64) as i32;
+        let scaled = self.initial.as_secs_f64() * self.factor.powi(exponent);
+        Duration::from_secs_f64(scaled.min(self.max.as_secs_f64()))
+    }
+
+    pub fn max_attempts(&self) -> u32 {
+        self.max_attempts
+    }
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Backoff {
+            initial: Duration::from_millis(100),
+            max: Duration::from_secs(5),
+            factor: 2.0,
+            max_attempts: 5,
+        }
+    }
+}
+
+impl TryFrom<BackoffConfig> for Backoff {
+    type Error = ConfigError;
+    fn try_from(c: BackoffConfig) -> Result<Self, ConfigError> {
+        Backoff::new(
+            Duration::from_millis(c.initial_ms),
+            Duration::from_millis(c.max_ms),
+            c.factor,
+            c.max_attempts,
+        )
+    }
+}
+
+impl From<Backoff> for BackoffConfig {
+    fn from(b: Backoff) -> Self {
+        BackoffConfig {
+            initial_ms: b.initial.as_millis() as u64,
+            max_ms: b.max.as_millis() as u64,
+            factor: b.factor,
+            max_attempts: b.max_attempts,
+        }
+    }
+}
+
+/// Validated timing and completion settings for a client (everything but the endpoint).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClientSettings {
+    pub request_timeout: Duration,
+    pub connect_timeout: Duration,
+    pub read_retries: u32,
+    pub backoff: Backoff,
+    pub settle: Settle,
+}
+
+/// Validated [`SettleConfig`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settle {
+    pub tolerance_deg: f64,
+    pub consecutive_reads: u32,
+    pub poll_interval: Duration,
+    pub deadline: Duration,
+}
+
+impl Default for ClientSettings {
+    fn default() -> Self {
+        RobotLinkConfig {
+            link: LinkConfig::Tcp {
+                address: String::new(),
+            },
+            request_timeout_ms: defaults::request_timeout_ms(),
+            connect_timeout_ms: defaults::connect_timeout_ms(),
+            read_retries: defaults::read_retries(),
+            backoff: Backoff::default(),
+            settle: SettleConfig::default(),
+        }
+        .timing()
+        .unwrap_or_else(|e| unreachable!("defaults are valid: {e}"))
+    }
+}
+
+fn millis(field: &'static str, ms: u64) -> Result<Duration, ConfigError> {
+    if (1..=MAX_DURATION_MS).contains(&ms) {
+        Ok(Duration::from_millis(ms))
+    } else {
+        Err(invalid(
+            field,
+            format!("{ms} ms is outside 1..={MAX_DURATION_MS}"),
+        ))
+    }
+}
+
+impl RobotLinkConfig {
+    /// Checks every field and returns the client settings.
+    pub fn validate(&self) -> Result<ClientSettings, ConfigError> {
+        match &self.link {
+            LinkConfig::Tcp { address } => {
+                if address.trim().is_empty() || !address.contains(':') {
+                    return Err(invalid("link.address", "expected host:port"));
+                }
+            }
+            LinkConfig::Serial { port, baud, .. } => {
+                if port.trim().is_empty() {
+                    return Err(invalid("link.port", "must name a device path"));
+                }
+                if !(50..=4_000_000).contains(baud) {
+                    return Err(invalid(
+                        "link.baud",
+                        format!("{baud} is outside 50..=4000000"),
+                    ));
+                }
+            }
+        }
+        self.timing()
+    }
+
+    fn timing(&self) -> Result<ClientSettings, ConfigError> {
+        let s = &self.settle;
+        if !(s.tolerance_deg > 0.0 && s.tolerance_deg <= 10.0) {
+            return Err(invalid(
+                "settle.tolerance_deg",
+                "must be in (0, 10] degrees",
+            ));
+        }
+        if !(1..=100).contains(&s.consecutive_reads) {
+            return Err(invalid("settle.consecutive_reads", "must be 1..=100"));
+        }
+        if self.read_retries > 10 {
+            return Err(invalid("read_retries", "must be 0..=10"));
+        }
+        Ok(ClientSettings {
+            request_timeout: millis("request_timeout_ms", self.request_timeout_ms)?,
+            connect_timeout: millis("connect_timeout_ms", self.connect_timeout_ms)?,
+            read_retries: self.read_retries,
+            backoff: self.backoff,
+            settle: Settle {
+                tolerance_deg: s.tolerance_deg,
+                consecutive_reads: s.consecutive_reads,
+                poll_interval: millis("settle.poll_interval_ms", s.poll_interval_ms)?,
+                deadline: millis("settle.deadline_ms", s.deadline_ms)?,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn module_doc_example_parses() {
+        let text = r#"
+request_timeout_ms = 500
+[link]
+kind = "serial"
+port = "/dev/serial/by-id/usb-FTDI_FT232R-if00-port0"
+baud = 115200
+parity = "none"
+[settle]
+tolerance_deg = 0.01
+"#;
+        let c: RobotLinkConfig = toml::from_str(text).unwrap();
+        assert_eq!(
+            c.link,
+            LinkConfig::Serial {
+                port: "/dev/serial/by-id/usb-FTDI_FT232R-if00-port0".into(),
+                baud: 115200,
+                data_bits: DataBits::Eight,
+                parity: Parity::None,
+                stop_bits: StopBits::One,
+                flow_control: FlowControl::None,
+            }
+        );
+        let s = c.validate().unwrap();
+        assert_eq!(s.request_timeout, Duration::from_millis(500));
+        assert_eq!(s.settle.consecutive_reads, 3);
+    }
+
+    #[test]
+    fn tcp_with_every_field_round_trips() {
+        let text = r#"
+request_timeout_ms = 200
+connect_timeout_ms = 1000
+read_retries = 1
+link = { kind = "tcp", address = "127.0.0.1:7000" }
+backoff = { initial_ms = 10, max_ms = 100, factor = 1.5, max_attempts = 3 }
+settle = { tolerance_deg = 0.05, consecutive_reads = 2, poll_interval_ms = 5, deadline_ms = 1000 }
+"#;
+        let c: RobotLinkConfig = toml::from_str(text).unwrap();
+        let again: RobotLinkConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(again, c);
+        assert_eq!(c.validate().unwrap().backoff.max_attempts(), 3);
+    }
+
+    #[test]
+    fn unknown_and_invalid_fields_are_named() {
+        let err = |t: &str| {
+            toml::from_str::<RobotLinkConfig>(t)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err("link = { kind = \"tcp\", address = \"a:1\", speed = 3 }").contains("speed"));
+        assert!(err("typo = 1\nlink = { kind = \"tcp\", address = \"a:1\" }").contains("typo"));
+        assert!(err("link = { kind = \"usb\" }").contains("usb"));
+        assert!(
+            err("link = { kind = \"serial\", port = \"p\", baud = 9600, data_bits = 9 }")
+                .contains("data_bits must be 5, 6, 7 or 8")
+        );
+        assert!(err("link = { kind = \"tcp\", address = \"a:1\" }\nbackoff = { initial_ms = 10, max_ms = 5, factor = 2, max_attempts = 3 }")
+            .contains("backoff.max_ms"));
+        let invalid = |t: &str| {
+            toml::from_str::<RobotLinkConfig>(t)
+                .unwrap()
+                .validate()
+                .unwrap_err()
+        };
+        assert!(matches!(
+            invalid("link = { kind = \"serial\", port = \"p\", baud = 0 }"),
+            ConfigError::Invalid {
+                field: "link.baud",
+                ..
+            }
+        ));
+        assert!(matches!(
+            invalid("request_timeout_ms = 0\nlink = { kind = \"tcp\", address = \"a:1\" }"),
+            ConfigError::Invalid {
+                field: "request_timeout_ms",
+                ..
+            }
+        ));
+        assert!(matches!(
+            invalid("link = { kind = \"tcp\", address = \"nohost\" }"),
+            ConfigError::Invalid {
+                field: "link.address",
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn backoff_grows_to_its_cap() {
+        let b = Backoff::new(Duration::from_millis(10), Duration::from_millis(70), 2.0, 9).unwrap();
+        let delays: Vec<u128> = (1..=5).map(|a| b.delay_after(a).as_millis()).collect();
+        assert_eq!(delays, vec![10, 20, 40, 70, 70]);
+        assert!(b.delay_after(u32::MAX) <= Duration::from_millis(70));
+        assert!(Backoff::new(Duration::ZERO, Duration::from_millis(1), 2.0, 1).is_err());
+        assert!(Backoff::new(Duration::from_millis(1), Duration::from_millis(1), 0.5, 1).is_err());
+        assert!(Backoff::new(
+            Duration::from_millis(1),
+            Duration::from_millis(1),
+            f64::NAN,
+            1
+        )
+        .is_err());
+        assert!(Backoff::new(Duration::from_millis(1), Duration::from_millis(1), 2.0, 0).is_err());
+    }
+}

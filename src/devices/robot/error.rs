@@ -1,0 +1,128 @@
+//! The one error type of the robot seam: what an operator or the campaign engine is told.
+
+use super::limits::LimitError;
+use super::message::{ControllerState, ErrorCode};
+use std::fmt;
+use std::io;
+use thiserror::Error;
+
+/// Why a controller operation failed. Every variant says whether the robot may have moved.
+#[derive(Debug, Error)]
+pub enum RobotError {
+    /// Refused by the host before anything was sent.
+    #[error("move refused before sending: {0}")]
+    Limit(#[from] LimitError),
+    /// The pre-move state check failed; nothing was sent.
+    #[error("controller not ready for motion: {0}")]
+    NotReady(NotReady),
+    #[error("could not connect to {endpoint} after {attempts} attempt(s): {source}")]
+    Connect {
+        endpoint: String,
+        attempts: u32,
+        #[source]
+        source: io::Error,
+    },
+    #[error("link to {endpoint} lost: {reason}")]
+    Disconnected { endpoint: String, reason: String },
+    #[error("no reply to {verb} within {timeout_ms} ms ({attempts} attempt(s))")]
+    Timeout {
+        verb: &'static str,
+        timeout_ms: u64,
+        attempts: u32,
+    },
+    /// The MOVE line may have reached the controller; it was deliberately not resent.
+    #[error("MOVE may or may not have reached the controller and was not resent ({cause}); read the state before deciding")]
+    MoveUnconfirmed {
+        #[source]
+        cause: Box<RobotError>,
+    },
+    /// The controller answered `ERR`.
+    #[error("controller refused {verb}: {code} {message}")]
+    Refused {
+        verb: &'static str,
+        code: ErrorCode,
+        message: String,
+    },
+    #[error("controller answered {verb} with {reply}")]
+    UnexpectedReply {
+        verb: &'static str,
+        reply: &'static str,
+    },
+    #[error("controller speaks protocol version {got}, this host speaks {supported}")]
+    ProtocolVersion { got: u32, supported: u32 },
+    #[error("controller reports {controller} axes, the motion limits describe {limits}")]
+    AxisCount { controller: usize, limits: usize },
+    #[error("controller sent {got} joint values for {expected} axes")]
+    JointCount { expected: usize, got: usize },
+    /// The move did not settle before the deadline; a STOP was attempted.
+    #[error("move not settled within {deadline_ms} ms (largest joint error {max_error_deg:.4} deg, in motion: {in_motion}); {stop}")]
+    SettleDeadline {
+        deadline_ms: u64,
+        max_error_deg: f64,
+        in_motion: bool,
+        stop: StopOutcome,
+    },
+    /// E-stop, servo loss or a fault appeared while waiting for a move; a STOP was attempted.
+    #[error("controller stopped being ready during the move ({reason}); {stop}")]
+    FaultDuringMove {
+        reason: NotReady,
+        state: ControllerState,
+        stop: StopOutcome,
+    },
+}
+
+/// What forbids a move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NotReady {
+    ServoOff,
+    EStop,
+    Fault(u32),
+    InMotion,
+}
+
+impl NotReady {
+    /// The first reason `state` forbids a new move, if any.
+    pub fn of(state: &ControllerState) -> Option<NotReady> {
+        NotReady::of_controller(state).or(state.in_motion.then_some(NotReady::InMotion))
+    }
+
+    /// What forbids motion at all (e-stop, fault, servo off), ignoring a move in progress.
+    pub fn of_controller(state: &ControllerState) -> Option<NotReady> {
+        if state.estop {
+            Some(NotReady::EStop)
+        } else if state.fault_code != 0 {
+            Some(NotReady::Fault(state.fault_code))
+        } else if !state.servo_on {
+            Some(NotReady::ServoOff)
+        } else {
+            None
+        }
+    }
+}
+
+impl fmt::Display for NotReady {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NotReady::ServoOff => f.write_str("servo is off"),
+            NotReady::EStop => f.write_str("emergency stop is active"),
+            NotReady::Fault(code) => write!(f, "controller fault {code}"),
+            NotReady::InMotion => f.write_str("a move is still in progress"),
+        }
+    }
+}
+
+/// Whether the STOP that followed a failed move got through.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StopOutcome {
+    Acknowledged,
+    Failed(String),
+}
+
+impl fmt::Display for StopOutcome {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StopOutcome::Acknowledged => f.write_str("STOP was acknowledged"),
+            StopOutcome::Failed(why) => write!(f, "STOP could not be delivered: {why}"),
+        }
+    }
+}
