@@ -162,7 +162,8 @@ async fn moves_are_refused_unless_servo_on_no_estop_no_fault() {
     let server = robot.serve_tcp().await.unwrap();
     let mut client = tcp_client(server.addr());
     let target = target_near_home(&robot);
-    let cases: [(fn(&mut scpcal::mock::robot::MockRobotState), NotReady); 3] = [
+    type Setter = fn(&mut scpcal::mock::robot::MockRobotState);
+    let cases: [(Setter, NotReady); 3] = [
         (|s| s.servo_on = false, NotReady::ServoOff),
         (|s| s.estop = true, NotReady::EStop),
         (|s| s.fault_code = 4021, NotReady::Fault(4021)),
@@ -479,9 +480,9 @@ async fn reconnects_follow_the_backoff_over_duplex_streams() {
     client.identify().await.unwrap();
     robot.drop_links();
     tokio::task::yield_now().await;
-    // The server end closed: zero-byte read -> disconnect; then attempts 2 and 3 are refused
-    // (5 ms and 10 ms apart) and attempt 4... is beyond max_attempts = 3 for this request,
-    // whose retry then reconnects on attempt 4.
+    // The robot end closed, so STATE fails (zero-byte read or broken pipe) and is repeated:
+    // the reconnect's attempts 2 and 3 are refused, 5 ms and then 10 ms of backoff follow
+    // them, and attempt 4 connects.
     let started = Instant::now();
     let result = client.state().await;
     let waited = started.elapsed();
@@ -632,4 +633,94 @@ fn the_documented_damaged_line_is_rejected() {
         codec.decode(&mut buf).unwrap(),
         Some(Ok("3 OK".to_string()))
     );
+}
+
+#[tokio::test]
+async fn clients_built_from_config_reach_tcp_and_serial_endpoints() {
+    use scpcal::devices::robot::RobotLinkConfig;
+    let robot = mock();
+    let tcp = robot.serve_tcp().await.unwrap();
+    let pty = robot.serve_pty().unwrap();
+    for link in [
+        format!("link = {{ kind = \"tcp\", address = \"{}\" }}", tcp.addr()),
+        format!(
+            "link = {{ kind = \"serial\", port = \"{}\", baud = 57600, parity = \"even\", stop_bits = 2, data_bits = 7 }}",
+            pty.path()
+        ),
+    ] {
+        let text = format!("request_timeout_ms = 200\n{link}\n");
+        let config: RobotLinkConfig = toml::from_str(&text).unwrap();
+        let mut client = RobotClient::from_config(&config, limits()).unwrap();
+        let id = client.identify().await.unwrap_or_else(|e| panic!("{link}: {e}"));
+        assert_eq!(id.axis_count, AXES);
+        assert!(client.endpoint().starts_with(if link.contains("tcp") { "tcp://" } else { "serial://" }));
+    }
+}
+
+mod hostile_robot {
+    //! A robot side that answers every line with arbitrary bytes: the client must return
+    //! (Ok or a named error), never panic, never hang past its timeouts.
+    use super::*;
+    use proptest::prelude::*;
+
+    fn run(chunks: Vec<Vec<u8>>) -> Result<(), TestCaseError> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .start_paused(true)
+            .build()
+            .unwrap();
+        runtime.block_on(async move {
+            let (host, robot_end) = tokio::io::duplex(1 << 16);
+            let mut host = Some(host);
+            let connector = FnConnector::new("duplex", move || {
+                let stream = host
+                    .take()
+                    .ok_or_else(|| std::io::Error::other("only one link"));
+                async move { stream }
+            });
+            tokio::spawn(async move {
+                let (read, mut write) = tokio::io::split(robot_end);
+                let mut lines = BufReader::new(read).lines();
+                let mut chunks = chunks.into_iter();
+                while let Ok(Some(_)) = lines.next_line().await {
+                    // A valid ID first so the handshake passes and JOINTS parsing is reached.
+                    let mut out = BytesMut::new();
+                    scpcal::devices::robot::codec::encode_line("0 ID 1 6 x", &mut out).unwrap();
+                    if write.write_all(&out).await.is_err() {
+                        return;
+                    }
+                    let Some(chunk) = chunks.next() else { return };
+                    if write.write_all(&chunk).await.is_err() {
+                        return;
+                    }
+                }
+            });
+            let mut client = RobotClient::new(connector, settings(), limits()).unwrap();
+            let started = Instant::now();
+            for _ in 0..3 {
+                let _ = client.read_joints().await;
+                let _ = client.state().await;
+            }
+            // Every call is bounded by its timeouts and backoff (paused time: exact).
+            prop_assert!(started.elapsed() < Duration::from_secs(10));
+            Ok(())
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        #[test]
+        fn arbitrary_replies_never_panic(
+            chunks in proptest::collection::vec(
+                prop_oneof![
+                    proptest::collection::vec(any::<u8>(), 0..300),
+                    // Mostly-printable junk with terminators, closer to a noisy line.
+                    "[0-9A-Z =.*-]{0,80}\n".prop_map(String::into_bytes),
+                ],
+                0..6,
+            )
+        ) {
+            run(chunks)?;
+        }
+    }
 }

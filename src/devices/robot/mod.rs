@@ -18,7 +18,7 @@
 //! - [`config`]: [`config::RobotLinkConfig`] (serde) and the validated [`config::Backoff`].
 //! - [`limits`]: [`limits::MotionLimits`], checked before any move is sent.
 //! - [`client`]: timeouts, retries of safe requests, reconnection, move completion.
-//! - [`error`]: [`error::RobotError`].
+//! - [`error`]: the error type, [`error::RobotError`].
 
 pub mod client;
 pub mod codec;
