@@ -5,7 +5,7 @@
 //!   replies with another number (late answers to an earlier, timed-out request) and damaged
 //!   lines are counted and skipped;
 //! - a timeout, a zero-byte read (EOF) or an I/O error drops the link; the next request
-//!   reopens it (connect attempts spaced by [`Backoff`]) and re-identifies the controller;
+//!   reopens it (connect attempts spaced by [`super::Backoff`]) and re-identifies the controller;
 //! - requests that are safe to repeat (ID, STATE, JOINTS, STOP) are retried `read_retries`
 //!   times; a MOVE is sent once, and if its reply is lost the error says so
 //!   ([`RobotError::MoveUnconfirmed`]): the caller reads the state and decides;
