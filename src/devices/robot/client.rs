@@ -13,7 +13,9 @@
 //!   controller state (servo on, no e-stop, no fault, not moving) is read;
 //! - a move is complete when the controller is not in motion and every joint is within
 //!   tolerance of the target on `consecutive_reads` polls in a row; past the deadline, or on
-//!   e-stop/fault/servo loss, STOP is sent and the failure reported.
+//!   e-stop/fault/servo loss, STOP is sent and the failure reported. Link trouble while
+//!   waiting is ridden out by the repeatable reads; if the link cannot be restored, that
+//!   error is returned as it is and the robot may still be moving.
 //!
 //! All waiting uses `tokio::time`, so tests on in-memory links can run on paused time.
 
@@ -33,7 +35,8 @@ use tokio_util::codec::Framed;
 /// Counters for what the link went through; they only grow.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LinkStats {
-    /// Successful connections (the first one and every reconnect).
+    /// Transport connections opened (the first one and every reconnect), whether or not the
+    /// `ID` handshake on them then succeeded.
     pub connects: u64,
     /// Connection attempts that failed (including failed `ID` handshakes).
     pub connect_failures: u64,

@@ -114,7 +114,9 @@ impl Decoder for LineCodec {
 
     fn decode(&mut self, buf: &mut BytesMut) -> io::Result<Option<Self::Item>> {
         loop {
-            let newline = buf[self.scanned..].iter().position(|&b| b == b'\n');
+            // `min` keeps a caller that swapped buffers from slicing out of bounds.
+            let from = self.scanned.min(buf.len());
+            let newline = buf[from..].iter().position(|&b| b == b'\n');
             let Some(rel) = newline else {
                 self.scanned = buf.len();
                 // A full line may still gain its CR and LF, hence the +1 slack.
@@ -130,7 +132,7 @@ impl Decoder for LineCodec {
                 }
                 return Ok(None);
             };
-            let end = self.scanned + rel;
+            let end = from + rel;
             let mut line = buf.split_to(end + 1);
             self.scanned = 0;
             line.truncate(end);
