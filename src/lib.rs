@@ -15,9 +15,14 @@
 //!     its derivatives.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
+//!   (`protocol/sensor.md`), each behind a trait.
+//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;
 pub mod core;
 pub mod daemon;
+pub mod devices;
 pub mod format;
+pub mod mock;
