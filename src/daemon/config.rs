@@ -12,6 +12,7 @@ use crate::core::jig::{Jig, JigString, StringId};
 use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
 use crate::core::sim::SimConfig;
+use crate::devices::robot::{MotionLimits, MoveTarget};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -196,26 +197,6 @@ pub struct RawGenerate {
 
 fn default_candidates() -> usize {
     500
-}
-
-/// Joint limits and speed cap, checked before any move reaches a controller.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MotionLimits {
-    pub joint_min_deg: Vec<f64>,
-    pub joint_max_deg: Vec<f64>,
-    pub max_speed_percent: f64,
-}
-
-impl MotionLimits {
-    /// The first joint outside its limits, if any: (1-based joint, value, min, max).
-    pub fn violation(&self, joints_deg: &[f64]) -> Option<(usize, f64, f64, f64)> {
-        joints_deg
-            .iter()
-            .zip(self.joint_min_deg.iter().zip(&self.joint_max_deg))
-            .enumerate()
-            .find(|(_, (q, (lo, hi)))| !(q.is_finite() && **q >= **lo && **q <= **hi))
-            .map(|(i, (q, (lo, hi)))| (i + 1, *q, *lo, *hi))
-    }
 }
 
 /// How a placement's poses are obtained.
@@ -488,8 +469,14 @@ impl Settings {
         let limits = MotionLimits {
             joint_min_deg: raw.robot.joint_min_deg.clone(),
             joint_max_deg: raw.robot.joint_max_deg.clone(),
-            max_speed_percent: raw.robot.max_speed_percent,
+            max_speed_pct: raw.robot.max_speed_percent,
         };
+        limits.validate().map_err(|e| {
+            (
+                FieldPath::at(&[key("robot"), key("joint_min_deg")]),
+                e.to_string(),
+            )
+        })?;
 
         let jig = jig_from_raw(&raw.jig)?;
 
@@ -566,7 +553,10 @@ impl Settings {
         let mut campaigns = BTreeMap::new();
         for (name, c) in &raw.campaigns {
             let base = [key("campaigns"), key(name)];
-            campaigns.insert(name.clone(), campaign_from_raw(&base, c, &limits)?);
+            campaigns.insert(
+                name.clone(),
+                campaign_from_raw(&base, c, &limits, raw.robot.speed_percent)?,
+            );
         }
         if !campaigns.contains_key(&raw.campaign.default) {
             return Err((
@@ -627,8 +617,9 @@ fn campaign_from_raw(
     base: &[PathSeg],
     c: &RawCampaign,
     limits: &MotionLimits,
+    speed_pct: f64,
 ) -> Result<Vec<PlacementSettings>, Problem> {
-    let n = limits.joint_min_deg.len();
+    let n = limits.axis_count();
     let mut out = Vec::new();
     if c.placements.is_empty() {
         let mut p = base.to_vec();
@@ -653,13 +644,13 @@ fn campaign_from_raw(
                     format!("has {} joints, the robot has {n}", q.len()),
                 ));
             }
-            if let Some((j, v, lo, hi)) = limits.violation(q) {
-                return Err((
-                    FieldPath::at(field),
-                    format!("joint {j} = {v}° is outside its limits [{lo}, {hi}]"),
-                ));
-            }
-            Ok(())
+            let target = MoveTarget {
+                joints_deg: q.to_vec(),
+                speed_pct,
+            };
+            limits
+                .check(&target)
+                .map_err(|e| (FieldPath::at(field), e.to_string()))
         };
         let poses = match (&p.poses, &p.generate) {
             (Some(poses), None) => {
@@ -771,7 +762,7 @@ mod tests {
         );
         assert_ne!(bad, EXAMPLE, "the example changed: update this test");
         let e = err(&bad);
-        assert!(e.contains("joint 5 = -170"), "{e}");
+        assert!(e.contains("joint 5: target -170"), "{e}");
         assert!(e.contains("campaigns.default.placements[1]"), "{e}");
         let line = bad
             .lines()
@@ -792,17 +783,5 @@ mod tests {
         assert!(err(&bad).contains("sensor.pose_convention"));
         let bad = EXAMPLE.replacen("default = \"default\"", "default = \"nope\"", 1);
         assert!(err(&bad).contains("no campaign named `nope`"));
-    }
-
-    #[test]
-    fn limits_find_violations() {
-        let l = MotionLimits {
-            joint_min_deg: vec![-10.0, -10.0],
-            joint_max_deg: vec![10.0, 10.0],
-            max_speed_percent: 20.0,
-        };
-        assert_eq!(l.violation(&[0.0, 5.0]), None);
-        assert_eq!(l.violation(&[0.0, 11.0]), Some((2, 11.0, -10.0, 10.0)));
-        assert!(l.violation(&[f64::NAN, 0.0]).is_some());
     }
 }
