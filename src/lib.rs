@@ -13,9 +13,14 @@
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
+//!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`devices`]: device links (the sensor of `protocol/sensor.md`).
+//! - [`mock`]: the far ends of the device links, serving a simulated cell.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;
 pub mod core;
+pub mod devices;
 pub mod format;
+pub mod mock;

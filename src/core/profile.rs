@@ -21,7 +21,9 @@ pub use extract::{
     extract_five_points, label_reported_points, Cluster, ClusterKind, Extraction, ExtractionError,
     ExtractionQuality, ExtractionSettings, LineEnd, LineOrientation,
 };
-pub use render::{render_profile, render_strings, Background, ProfileStyle, StyleError};
+pub use render::{
+    render_profile, render_strings, standard_normal, Background, ProfileStyle, StyleError,
+};
 
 use nalgebra::Vector2;
 

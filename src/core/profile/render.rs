@@ -116,7 +116,7 @@ impl ProfileStyle {
             }
         }
         let columns = ((y1 - y0) / self.pitch_mm).floor() + 1.0;
-        if !(columns <= MAX_PROFILE_POINTS as f64) {
+        if columns.is_nan() || columns > MAX_PROFILE_POINTS as f64 {
             return Err(StyleError::TooManyColumns {
                 columns,
                 max: MAX_PROFILE_POINTS,
@@ -178,8 +178,8 @@ pub fn render_strings<R: Rng + ?Sized>(
     })
 }
 
-/// A standard normal deviate (Box–Muller).
-fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+/// A standard normal deviate (Box–Muller), from any rng.
+pub fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()

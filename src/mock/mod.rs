@@ -1,0 +1,5 @@
+//! Mock devices: the far end of each device link's wire, serving a simulated cell, with
+//! scriptable faults. Tests and the demo cell talk to them over real sockets; nothing in the
+//! product calls into a mock directly.
+// pub mod robot;
+pub mod sensor;
