@@ -102,10 +102,21 @@ impl TcpLineSensor {
         id
     }
 
+    /// The connection ended or failed under us.
     fn lose_link(&mut self) {
-        if let Some(link) = self.link.take() {
-            self.stats.codec.add(&link.reader.decoder().stats());
+        if self.close_link() {
             self.stats.link_losses += 1;
+        }
+    }
+
+    /// Close the connection (if any), keeping its decoder's counts; `true` if one was open.
+    fn close_link(&mut self) -> bool {
+        match self.link.take() {
+            Some(link) => {
+                self.stats.codec.add(&link.reader.decoder().stats());
+                true
+            }
+            None => false,
         }
     }
 
@@ -249,7 +260,8 @@ impl TcpLineSensor {
                 }
             }
         }
-        self.lose_link();
+        // A sensor that stopped answering may answer a fresh connection.
+        self.close_link();
         Err(SensorError::NoMeasurement {
             address: self.config.address.clone(),
             attempts,

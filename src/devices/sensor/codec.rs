@@ -447,13 +447,18 @@ impl Decoder for SensorCodec {
     }
 
     fn decode_eof(&mut self, src: &mut BytesMut) -> Result<Option<Message>, CodecError> {
-        let message = self.decode(src)?;
-        if message.is_none() && !src.is_empty() {
-            // A frame cut off by the end of the stream.
-            let n = src.len();
-            self.skip(src, n);
+        // At the end nothing more will come: a header still waiting for its body was cut off
+        // or fake (announcing more than is left); drop a byte and look further, until the
+        // buffer is used up.
+        loop {
+            if let Some(message) = self.decode(src)? {
+                return Ok(Some(message));
+            }
+            if src.is_empty() {
+                return Ok(None);
+            }
+            self.skip(src, 1);
         }
-        Ok(message)
     }
 }
 

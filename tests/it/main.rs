@@ -1,0 +1,2 @@
+//! The one integration-test binary: each module tests one area end to end.
+mod sensor_link;
