@@ -693,7 +693,9 @@ mod tests {
     fn millimetre_conversion_rounds_and_refuses_out_of_range() {
         assert_eq!(mm_to_counts(1.2345, 1000), Some(1235));
         assert_eq!(mm_to_counts(-0.0004, 1000), Some(0));
-        assert_eq!(mm_to_counts(3000.0, 1000), None);
+        assert_eq!(mm_to_counts(3000.0, 1000), Some(3_000_000));
+        assert_eq!(mm_to_counts(3.0e6, 1000), None);
+        assert_eq!(mm_to_counts(-2200.0, 1), None);
         assert_eq!(mm_to_counts(f64::NAN, 1000), None);
         assert!((counts_to_mm(250_000, 1000) - 250.0).abs() < 1e-12);
         assert!((counts_to_mm(4, 250) - 0.001).abs() < 1e-15);
