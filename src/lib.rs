@@ -18,9 +18,11 @@
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: device links (the sensor of `protocol/sensor.md`).
 //! - [`mock`]: the far ends of the device links, serving a simulated cell.
+//! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;
 pub mod core;
+pub mod daemon;
 pub mod devices;
 pub mod format;
 pub mod mock;

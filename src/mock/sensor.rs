@@ -7,9 +7,8 @@
 //! `protocol/sensor.md` ("Faults the mock can play") together with the link's answer to it.
 
 use crate::core::jig::{Crossing, StringId};
-use crate::core::profile::{
-    render_strings, standard_normal, ProfileStyle, ReportedPoints, StyleError,
-};
+use crate::core::profile::{render_strings, ProfileStyle, ReportedPoints, StyleError};
+use crate::core::sim::gaussian;
 use crate::devices::sensor::codec::{
     Message, ReplyKind, SensorCodec, WireFivePoints, WireProfile, MAGIC, MAX_UNIT_NM, VERSION,
 };
@@ -432,8 +431,7 @@ impl Shared {
         let sigma = self.config.style.depth_noise_mm;
         let mut points = self.centres(missing);
         for p in points.iter_mut() {
-            *p +=
-                Vector2::new(standard_normal(&mut acq.rng), standard_normal(&mut acq.rng)) * sigma;
+            *p += Vector2::new(gaussian(&mut acq.rng), gaussian(&mut acq.rng)) * sigma;
         }
         let reported = ReportedPoints {
             frame_counter: self.next_frame(acq),

@@ -1,2 +1,3 @@
-//! The one integration-test binary: each module tests one area end to end.
+//! The one integration-test binary; each module covers one area.
+mod dataset_doc;
 mod sensor_link;

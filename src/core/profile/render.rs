@@ -13,6 +13,7 @@
 
 use super::{Profile, MAX_PROFILE_POINTS};
 use crate::core::jig::Crossing;
+use crate::core::sim::gaussian;
 use nalgebra::Vector2;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -51,7 +52,8 @@ pub struct Background {
 
 impl Default for ProfileStyle {
     /// A profiler of the Gocator 2340 class: 150 mm wide at 0.075 mm pitch (2001 columns),
-    /// 100..450 mm range, 0.03 mm depth noise; a 0.5 mm string; a wall at 380 mm.
+    /// 100..450 mm range, 0.03 mm depth noise; a 0.5 mm string; a wall at 400 mm, behind
+    /// every string the default [`crate::core::fov::SensorFov`] calls measurable (<= 350 mm).
     fn default() -> Self {
         ProfileStyle {
             y_range_mm: [-75.0, 75.0],
@@ -63,7 +65,7 @@ impl Default for ProfileStyle {
             dropout_probability: 0.02,
             spurious_points: 3,
             background: Some(Background {
-                depth_at_y0_mm: 380.0,
+                depth_at_y0_mm: 400.0,
                 slope: 0.05,
             }),
         }
@@ -161,7 +163,7 @@ pub fn render_strings<R: Rng + ?Sized>(
         let surface = string_hit.or(style.background.map(|b| b.depth_at_y0_mm + b.slope * y));
         let point = surface
             .filter(|_| !rng.random_bool(style.dropout_probability))
-            .map(|z| z + style.depth_noise_mm * standard_normal(rng))
+            .map(|z| z + style.depth_noise_mm * gaussian(rng))
             .filter(|z| (near..=far).contains(z))
             .map(|z| Vector2::new(y, z));
         points.push(point);
@@ -176,13 +178,6 @@ pub fn render_strings<R: Rng + ?Sized>(
         timestamp_us: 0,
         points_sensor: points,
     })
-}
-
-/// A standard normal deviate (Box–Muller), from any rng.
-pub fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]
@@ -228,15 +223,15 @@ mod tests {
             .points_sensor
             .iter()
             .flatten()
-            .filter(|q| q.y > 370.0)
+            .filter(|q| q.y > 390.0)
             .count();
         assert!(far > 1800, "{far}");
         let wall_residual: f64 = p
             .points_sensor
             .iter()
             .flatten()
-            .filter(|q| (q.y - (380.0 + 0.05 * q.x)).abs() < 1.0)
-            .map(|q| (q.y - (380.0 + 0.05 * q.x)).powi(2))
+            .filter(|q| (q.y - (400.0 + 0.05 * q.x)).abs() < 1.0)
+            .map(|q| (q.y - (400.0 + 0.05 * q.x)).powi(2))
             .sum::<f64>();
         let rms = (wall_residual / far as f64).sqrt();
         assert!((rms - 0.03).abs() < 0.005, "{rms}");
