@@ -13,6 +13,7 @@
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
+//!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor

@@ -1,3 +1,5 @@
-//! Mock devices: the *other end* of each wire, speaking the documented protocols, never a
-//! stub inside the product.
+//! Mock devices: the far end of each device link's wire, serving a simulated cell, with
+//! scriptable faults. Tests and the demo cell talk to them over real sockets or a
+//! pseudo-terminal; nothing in the product calls into a mock directly.
 pub mod robot;
+pub mod sensor;
