@@ -1,0 +1,158 @@
+//! The simulated cell behind both wires: one [`SimCell`] world, a mock robot controller that
+//! moves in it, and a mock sensor whose profiles are what the TRUE sensor sees at the robot's
+//! current TRUE pose. Calibrating against it must recover the world's ground truth.
+//!
+//! The robot's joint readings are exact here (the mock controller reports where it really
+//! is, settling error included); the sensor's noise comes from its profile renderer.
+
+use super::robot::{MockPtyServer, MockRobot, MockRobotConfig, MockTcpServer};
+use super::sensor::{CrossingSource, MockSensor, MockSensorConfig, MockSensorError};
+use crate::core::sim::{SimCell, SimConfig, SimError, TruthFile};
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+/// How the mock cell is built (the `[mock]` part of a mock-cell configuration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MockCellConfig {
+    /// The world.
+    pub sim: SimConfig,
+    /// Joint speed of the mock controller at 100 %, deg/s (a high value makes a fast demo).
+    pub max_joint_speed_deg_s: f64,
+    /// Where a move really ends: target ± this (uniform), degrees.
+    pub settle_error_deg: f64,
+    /// Also serve the robot protocol on a pseudo-terminal.
+    pub serve_pty: bool,
+    pub sensor: MockSensorConfig,
+}
+
+impl Default for MockCellConfig {
+    fn default() -> Self {
+        MockCellConfig {
+            sim: SimConfig::default(),
+            max_joint_speed_deg_s: 250.0,
+            settle_error_deg: 0.002,
+            serve_pty: false,
+            sensor: MockSensorConfig::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MockCellError {
+    #[error("simulated cell: {0}")]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Sensor(#[from] MockSensorError),
+    #[error("mock robot: {0}")]
+    Robot(#[from] std::io::Error),
+    #[error("mock cell: {0}")]
+    Config(String),
+}
+
+/// A running simulated cell. Dropping it stops every endpoint.
+pub struct MockCell {
+    pub world: Arc<SimCell>,
+    pub robot: MockRobot,
+    pub sensor: MockSensor,
+    robot_tcp: MockTcpServer,
+    robot_pty: Option<MockPtyServer>,
+    placement: Arc<AtomicUsize>,
+}
+
+impl MockCell {
+    /// Builds the world and starts the endpoints on 127.0.0.1 (free ports).
+    pub async fn start(config: &MockCellConfig) -> Result<MockCell, MockCellError> {
+        if !(config.max_joint_speed_deg_s.is_finite() && config.max_joint_speed_deg_s > 0.0) {
+            return Err(MockCellError::Config(
+                "max_joint_speed_deg_s must be positive".into(),
+            ));
+        }
+        if !(config.settle_error_deg.is_finite() && config.settle_error_deg >= 0.0) {
+            return Err(MockCellError::Config(
+                "settle_error_deg must be zero or positive".into(),
+            ));
+        }
+        let world = Arc::new(SimCell::new(&config.sim)?);
+        let first = &world.truth.placements[0];
+        let n = world.robot_nominal.joint_count();
+        let robot = MockRobot::new(MockRobotConfig {
+            controller_name: "scpcal-sim".into(),
+            initial_joints_deg: first
+                .taught_joints_rad
+                .iter()
+                .map(|q| q.to_degrees())
+                .collect(),
+            joint_min_deg: vec![-360.0; n],
+            joint_max_deg: vec![360.0; n],
+            max_joint_speed_deg_s: config.max_joint_speed_deg_s,
+            settle_error_deg: config.settle_error_deg,
+            seed: config.sim.seed,
+            ..MockRobotConfig::default()
+        });
+        let placement = Arc::new(AtomicUsize::new(0));
+        let source: CrossingSource = {
+            let (world, robot, placement) = (world.clone(), robot.clone(), placement.clone());
+            Arc::new(move || {
+                let q: Vec<f64> = robot
+                    .actual_joints_deg()
+                    .iter()
+                    .map(|v| v.to_radians())
+                    .collect();
+                world.true_crossings(placement.load(Ordering::SeqCst), &q)
+            })
+        };
+        let sensor = MockSensor::spawn(source, config.sensor.clone()).await?;
+        let robot_tcp = robot.serve_tcp().await?;
+        let robot_pty = if config.serve_pty {
+            Some(robot.serve_pty()?)
+        } else {
+            None
+        };
+        Ok(MockCell {
+            world,
+            robot,
+            sensor,
+            robot_tcp,
+            robot_pty,
+            placement,
+        })
+    }
+
+    pub fn robot_addr(&self) -> SocketAddr {
+        self.robot_tcp.addr()
+    }
+
+    /// The pseudo-terminal a serial client opens, when served.
+    pub fn robot_pty_path(&self) -> Option<&str> {
+        self.robot_pty.as_ref().map(|p| p.path())
+    }
+
+    pub fn sensor_addr(&self) -> SocketAddr {
+        self.sensor.addr()
+    }
+
+    /// The jig placement the sensor sees now (0-based).
+    pub fn placement(&self) -> usize {
+        self.placement.load(Ordering::SeqCst)
+    }
+
+    /// Moves the jig to the next placement (the operator's job in a real cell). Returns the
+    /// new placement, or `None` when the jig is already at the last one.
+    pub fn next_placement(&self) -> Option<usize> {
+        let count = self.world.truth.placements.len();
+        self.placement
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |p| {
+                (p + 1 < count).then_some(p + 1)
+            })
+            .ok()
+            .map(|p| p + 1)
+    }
+
+    /// The ground truth a calibration should find.
+    pub fn truth(&self) -> TruthFile {
+        self.world.truth_file()
+    }
+}
