@@ -3,6 +3,7 @@
 //! Both estimators name their unknowns with [`ParamId`]: the six SCP numbers
 //! (`t_flange_sensor` in the `trans-rz-ry-rx` convention) and any kinematic parameter.
 
+pub mod evaluation;
 pub mod seed;
 #[doc(hidden)]
 pub mod testkit;
