@@ -1,1 +1,61 @@
-//! Command implementations.
+//! Command implementations behind `src/main.rs`.
+//!
+//! The argument types live here (not in `main.rs`) so tests can build them, and every command
+//! writes its output to a `Write` it is given. Errors carry their exit status: the codes are
+//! the BSD `sysexits` ones, so a service manager can tell "don't restart, the input is bad"
+//! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
+
+mod jig_pose;
+pub mod report;
+pub mod solve;
+
+use clap::{Parser, Subcommand};
+use std::io::Write;
+
+/// Success.
+pub const EXIT_OK: u8 = 0;
+/// A runtime failure (an I/O error writing the output, say): retrying may help.
+pub const EXIT_FAILURE: u8 = 1;
+/// The command line is wrong (`EX_USAGE`).
+pub const EXIT_USAGE: u8 = 64;
+/// The input data are wrong: a malformed or unreadable dataset, too few usable samples
+/// (`EX_DATAERR`).
+pub const EXIT_DATA: u8 = 65;
+/// The configuration is wrong (`EX_CONFIG`).
+pub const EXIT_CONFIG: u8 = 78;
+
+/// On-site sensor-center-position calibration.
+#[derive(Debug, Parser)]
+#[command(name = "scpcal", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Identify the sensor pose (and optionally kinematic errors) from a dataset file.
+    Solve(solve::SolveArgs),
+}
+
+/// A failed command, with the exit status it maps to.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error(transparent)]
+    Solve(#[from] solve::SolveError),
+}
+
+impl CliError {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Solve(e) => e.exit_code(),
+        }
+    }
+}
+
+/// Runs one parsed command, writing its report to `out`.
+pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
+    match &cli.command {
+        Command::Solve(args) => solve::run(args, out).map_err(CliError::from),
+    }
+}

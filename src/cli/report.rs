@@ -1,0 +1,311 @@
+//! The solve report: one serializable struct that `--json` prints as is and the human report is
+//! rendered from, so both always say the same thing. Units at this edge: mm and degrees.
+//!
+//! Method-specific figures go in their own optional fields (the ML estimator adds standard
+//! deviations and its own solver figures the same way) so a reader of the JSON can rely on
+//! `sensor`, `parameters`, `evaluation` and `residuals` whatever the method.
+
+use crate::core::data::CalibrationData;
+use crate::core::identify::evaluation::Evaluation;
+use crate::core::identify::seed::SeedResult;
+use crate::core::identify::ParamId;
+use crate::core::pose::{Pose6, POSE_CONVENTION};
+use crate::core::robot::RobotModel;
+use serde::Serialize;
+use std::fmt::{self, Write as _};
+
+/// The estimator that produced a report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// The seed paper's jig-origin differencing (Section 2).
+    Seed,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Seed => "seed",
+        }
+    }
+}
+
+/// Everything `scpcal solve` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SolveReport {
+    /// The dataset file, as given on the command line.
+    pub dataset: String,
+    pub method: Method,
+    /// The convention of `sensor` and `sensor_nominal`.
+    pub pose_convention: &'static str,
+    /// The identified `t_flange_sensor` (mm, degrees).
+    pub sensor: Pose6,
+    /// The nominal `t_flange_sensor` from the dataset.
+    pub sensor_nominal: Pose6,
+    /// Every estimated parameter, nominal against identified.
+    pub parameters: Vec<ParameterReport>,
+    pub samples_total: usize,
+    pub samples_used: usize,
+    /// Samples left out because their jig pose could not be computed.
+    pub skipped_samples: Vec<SkippedSample>,
+    pub solver: SolverReport,
+    /// The seed's Fig. 5 figures, with the nominal and the identified model.
+    pub evaluation: BeforeAfter,
+    /// After calibration: each sample's jig-origin deviation from its placement's mean.
+    pub residuals: Vec<SampleResidual>,
+}
+
+/// One estimated parameter at the edge.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParameterReport {
+    /// `sensor.x` ... `sensor.rz`, or a kinematic name (`theta4`, `d1`, `a2`, `alpha3`).
+    pub name: String,
+    /// `mm` or `deg`.
+    pub unit: &'static str,
+    pub nominal: f64,
+    pub identified: f64,
+    pub change: f64,
+}
+
+/// A sample that did not take part, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SkippedSample {
+    pub id: String,
+    pub placement: String,
+    pub reason: String,
+}
+
+/// How the iteration went.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SolverReport {
+    pub iterations: usize,
+    pub converged: bool,
+    /// Why it stopped, in words.
+    pub stop: String,
+    /// The estimator's objective at the start and at the end, mm².
+    pub initial_cost_mm2: f64,
+    pub final_cost_mm2: f64,
+    pub cost_history_mm2: Vec<f64>,
+    /// Scalar equations used.
+    pub equations: usize,
+}
+
+/// The same evaluation for the nominal and the identified model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BeforeAfter {
+    pub before: Evaluation,
+    pub after: Evaluation,
+}
+
+/// One sample's residual after calibration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SampleResidual {
+    pub id: String,
+    pub placement: String,
+    /// Jig origin minus the placement's mean jig origin, in `{B}`, mm.
+    pub deviation_mm: [f64; 3],
+    pub deviation_norm_mm: f64,
+}
+
+/// The value of one parameter at the edge (mm or degrees).
+pub fn edge_value(p: ParamId, robot: &RobotModel, sensor: &Pose6) -> f64 {
+    match p {
+        ParamId::Sensor(i) => sensor.component(i),
+        ParamId::Kin(k) => {
+            let v = robot.param(k);
+            if k.kind.is_angle() {
+                v.to_degrees()
+            } else {
+                v
+            }
+        }
+    }
+}
+
+impl SolveReport {
+    /// Builds the report of a seed solve on `data` (the samples that were used).
+    pub fn from_seed(
+        dataset: String,
+        data: &CalibrationData,
+        samples_total: usize,
+        skipped_samples: Vec<SkippedSample>,
+        result: &SeedResult,
+        evaluation: BeforeAfter,
+    ) -> Self {
+        let sensor_nominal = Pose6::from_params(&data.t_flange_sensor_nominal);
+        let sensor = Pose6::from_params(&result.t_flange_sensor);
+        let parameters = result
+            .params
+            .iter()
+            .map(|p| {
+                let nominal = edge_value(*p, &data.robot_nominal, &sensor_nominal);
+                let identified = edge_value(*p, &result.robot, &sensor);
+                ParameterReport {
+                    name: p.to_string(),
+                    unit: p.unit(),
+                    nominal,
+                    identified,
+                    change: identified - nominal,
+                }
+            })
+            .collect();
+        let residuals = evaluation
+            .after
+            .placements
+            .iter()
+            .flat_map(|p| {
+                p.samples.iter().map(|s| SampleResidual {
+                    id: s.id.clone(),
+                    placement: p.name.clone(),
+                    deviation_mm: s.origin_deviation_mm,
+                    deviation_norm_mm: s.origin_deviation_norm_mm,
+                })
+            })
+            .collect();
+        SolveReport {
+            dataset,
+            method: Method::Seed,
+            pose_convention: POSE_CONVENTION,
+            sensor,
+            sensor_nominal,
+            parameters,
+            samples_total,
+            samples_used: data.samples.len(),
+            skipped_samples,
+            solver: SolverReport {
+                iterations: result.iterations,
+                converged: result.converged(),
+                stop: result.stop.describe().to_string(),
+                initial_cost_mm2: result.initial_cost_mm2,
+                final_cost_mm2: result.final_cost_mm2,
+                cost_history_mm2: result.cost_history_mm2.clone(),
+                equations: result.equations,
+            },
+            evaluation,
+            residuals,
+        }
+    }
+
+    /// The human-readable report.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        // Writing to a String cannot fail.
+        let _ = self.write_text(&mut s);
+        s
+    }
+
+    fn write_text(&self, s: &mut String) -> fmt::Result {
+        writeln!(
+            s,
+            "scpcal solve {} (method: {})",
+            self.dataset,
+            self.method.name()
+        )?;
+        writeln!(
+            s,
+            "samples: {} used of {}",
+            self.samples_used, self.samples_total
+        )?;
+        for k in &self.skipped_samples {
+            writeln!(
+                s,
+                "  skipped {} (placement {}): {}",
+                k.id, k.placement, k.reason
+            )?;
+        }
+        writeln!(s)?;
+        writeln!(
+            s,
+            "{:<14} {:>4} {:>14} {:>14} {:>12}",
+            "parameter", "unit", "nominal", "identified", "change"
+        )?;
+        for p in &self.parameters {
+            writeln!(
+                s,
+                "{:<14} {:>4} {:>14.4} {:>14.4} {:>+12.4}",
+                p.name, p.unit, p.nominal, p.identified, p.change
+            )?;
+        }
+        let v = &self.sensor;
+        writeln!(
+            s,
+            "sensor ({}): x {:.4} y {:.4} z {:.4} mm, rx {:.4} ry {:.4} rz {:.4} deg",
+            self.pose_convention, v.x, v.y, v.z, v.rx, v.ry, v.rz
+        )?;
+        writeln!(s)?;
+        let o = &self.solver;
+        writeln!(
+            s,
+            "solver: {} iterations, cost {:.6} -> {:.6} mm² ({} equations), {} ({})",
+            o.iterations,
+            o.initial_cost_mm2,
+            o.final_cost_mm2,
+            o.equations,
+            if o.converged {
+                "converged"
+            } else {
+                "NOT converged"
+            },
+            o.stop
+        )?;
+        writeln!(s)?;
+        writeln!(
+            s,
+            "distance base -> jig origin, largest deviation from the placement mean (seed Fig. 5), mm:"
+        )?;
+        writeln!(
+            s,
+            "{:<12} {:>12} {:>12} {:>12}",
+            "placement", "mean", "before", "after"
+        )?;
+        for (b, a) in self
+            .evaluation
+            .before
+            .placements
+            .iter()
+            .zip(&self.evaluation.after.placements)
+        {
+            writeln!(
+                s,
+                "{:<12} {:>12.3} {:>12.4} {:>12.4}",
+                b.name,
+                a.mean_distance_mm,
+                b.max_distance_deviation_mm,
+                a.max_distance_deviation_mm
+            )?;
+        }
+        writeln!(
+            s,
+            "{:<12} {:>12} {:>12.4} {:>12.4}",
+            "all",
+            "",
+            self.evaluation.before.max_distance_deviation_mm,
+            self.evaluation.after.max_distance_deviation_mm
+        )?;
+        writeln!(
+            s,
+            "largest jig-origin deviation (3-D), mm: before {:.4}, after {:.4}",
+            self.evaluation.before.max_origin_deviation_mm,
+            self.evaluation.after.max_origin_deviation_mm
+        )?;
+        writeln!(s)?;
+        writeln!(
+            s,
+            "residuals after calibration (jig origin minus placement mean, in {{B}}, mm):"
+        )?;
+        writeln!(
+            s,
+            "{:<16} {:<10} {:>9} {:>9} {:>9} {:>9}",
+            "sample", "placement", "dx", "dy", "dz", "|d|"
+        )?;
+        for r in &self.residuals {
+            let d = r.deviation_mm;
+            writeln!(
+                s,
+                "{:<16} {:<10} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
+                r.id, r.placement, d[0], d[1], d[2], r.deviation_norm_mm
+            )?;
+        }
+        Ok(())
+    }
+}

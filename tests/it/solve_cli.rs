@@ -1,0 +1,163 @@
+//! `scpcal solve` as a user runs it: the built binary on dataset files the test writes.
+
+use scpcal::core::identify::testkit::{scenario, seed_true_scp};
+use scpcal::core::pose::Pose6;
+use scpcal::format::dataset::{to_json_string, Dataset};
+use serde_json::Value;
+use std::io::Write;
+use std::process::{Command, Output};
+
+fn write_temp(content: &[u8]) -> tempfile::NamedTempFile {
+    let mut f = tempfile::Builder::new()
+        .suffix(".json")
+        .tempfile()
+        .expect("temp file");
+    f.write_all(content).expect("write dataset");
+    f
+}
+
+fn scpcal(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_scpcal"))
+        .args(args)
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("run scpcal")
+}
+
+fn seed_dataset() -> String {
+    // The seed's experiment: 3 placements x 7 wrist-only poses, noise-free. Moves of 4° keep
+    // the sheet on all five strings in this test cell (at 15° it leaves them).
+    to_json_string(&scenario(3, 7, 4.0, 11).data).expect("valid dataset")
+}
+
+#[test]
+fn solve_json_reports_the_true_sensor_pose() {
+    let file = write_temp(seed_dataset().as_bytes());
+    let path = file.path().to_str().unwrap();
+    let out = scpcal(&["solve", path, "--method", "seed", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(report["pose_convention"], "trans-rz-ry-rx");
+    assert_eq!(report["method"], "seed");
+    assert_eq!(report["samples_used"], 21, "{}", report["skipped_samples"]);
+    assert_eq!(report["solver"]["converged"], true);
+    let truth = seed_true_scp();
+    for (i, name) in Pose6::NAMES.iter().enumerate() {
+        let got = report["sensor"][name]
+            .as_f64()
+            .unwrap_or_else(|| panic!("sensor.{name}"));
+        // Exact data; what is left is the five-point formula's rounding (see cli/jig_pose.rs).
+        assert!(
+            (got - truth.component(i)).abs() < 1e-4,
+            "{name}: {got} vs {}",
+            truth.component(i)
+        );
+    }
+    let before = report["evaluation"]["before"]["max_distance_deviation_mm"]
+        .as_f64()
+        .unwrap();
+    let after = report["evaluation"]["after"]["max_distance_deviation_mm"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        before > 0.01 && after < 1e-3,
+        "before {before} after {after}"
+    );
+    assert_eq!(report["residuals"].as_array().unwrap().len(), 21);
+    assert_eq!(report["parameters"].as_array().unwrap().len(), 6);
+    assert_eq!(report["parameters"][5]["name"], "sensor.rz");
+    assert_eq!(report["parameters"][5]["unit"], "deg");
+}
+
+#[test]
+fn solve_text_report_and_kinematic_params() {
+    let file = write_temp(seed_dataset().as_bytes());
+    let path = file.path().to_str().unwrap();
+    let out = scpcal(&["solve", path, "--params", "x,y,z,rx,ry,rz,theta5"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    for part in [
+        "sensor.x",
+        "theta5",
+        "converged",
+        "Fig. 5",
+        "A-01",
+        "residuals",
+    ] {
+        assert!(text.contains(part), "missing `{part}` in\n{text}");
+    }
+}
+
+#[test]
+fn a_sample_without_a_pose_is_skipped_and_named() {
+    let mut d = Dataset::from_json_str(&seed_dataset()).unwrap();
+    // Squeeze one profile's points together: no jig can produce them.
+    for p in d.data.samples[3].points.iter_mut() {
+        p.x *= 0.1;
+    }
+    let file = write_temp(d.to_json_string().unwrap().as_bytes());
+    let out = scpcal(&["solve", file.path().to_str().unwrap(), "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["samples_used"], 20);
+    assert_eq!(report["skipped_samples"][0]["id"], "A-04");
+    assert!(report["skipped_samples"][0]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("jig side"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("A-04"));
+}
+
+#[test]
+fn malformed_dataset_exits_65_naming_file_and_field() {
+    let text = seed_dataset().replacen("\"Bp\": [", "\"Bp\": [1.0, ", 1);
+    let file = write_temp(text.as_bytes());
+    let path = file.path().to_str().unwrap();
+    let out = scpcal(&["solve", path]);
+    assert_eq!(out.status.code(), Some(65));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains(path), "{err}");
+    assert!(
+        err.contains("samples[0].points.Bp: invalid length 3, expected [y, z]"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
+}
+
+#[test]
+fn other_bad_inputs_and_usage_errors() {
+    let missing = scpcal(&["solve", "/nonexistent/dataset.json"]);
+    assert_eq!(missing.status.code(), Some(65));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/dataset.json"));
+
+    let garbage = write_temp(&[0xff, 0xfe, b'{']);
+    let out = scpcal(&["solve", garbage.path().to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(65));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not UTF-8"));
+
+    let file = write_temp(seed_dataset().as_bytes());
+    let path = file.path().to_str().unwrap();
+    let out = scpcal(&["solve", path, "--params", "x,theta9"]);
+    assert_eq!(out.status.code(), Some(64));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("theta9"));
+    let out = scpcal(&["solve", path, "--method", "magic"]);
+    assert_eq!(out.status.code(), Some(64));
+    assert_eq!(scpcal(&["frobnicate"]).status.code(), Some(64));
+    assert_eq!(scpcal(&["--help"]).status.code(), Some(0));
+}
