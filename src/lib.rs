@@ -13,6 +13,8 @@
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
+//!   - [`core::identify`]: the unknowns ([`core::identify::ParamId`]) and the estimators; the
+//!     seed's (`seed`) with its Fig. 5 evaluation (`evaluation`).
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`cli`]: the commands behind `src/main.rs`.
