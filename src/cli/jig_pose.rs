@@ -24,6 +24,10 @@ mod interim {
     /// by about `h/a + 1`, so 0.05 mm of noise gives disagreements of a millimetre or two).
     const SIDE_SLACK_MM: f64 = 0.5;
     const H1_DISAGREEMENT_MM: f64 = 5.0;
+    /// How much worse the second-best sign combination must agree than the best. On the
+    /// default simulated cell 1 mm refuses about 2 of 21 noise-free profiles and avoids the
+    /// wrong-configuration picks that 0.05 mm of noise otherwise causes.
+    const AMBIGUITY_MARGIN_MM: f64 = 1.0;
 
     pub(super) fn jig_pose_known_labelling(jig: &Jig, p: &FivePoints) -> Result<Iso3, String> {
         if !p.iter().all(|v| v.iter().all(|c| c.is_finite())) {
@@ -44,22 +48,33 @@ mod interim {
             Ok((a / l).min(1.0).acos())
         };
         let (t1, t2) = (elevation(l1, "B")?, elevation(l2, "C")?);
-        let mut best: Option<(f64, f64, f64, f64)> = None;
+        // The four sign combinations, best agreement of the two h1 first.
+        let mut hypotheses: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(4);
         for s1 in [1.0, -1.0] {
             for s2 in [1.0, -1.0] {
                 let (th1, th2) = (s1 * t1, s2 * t2);
                 let h1_ab = h - d1 * th1.cos() * (h / a) - d1 * th1.sin();
                 let h1_ac = d2 * th2.cos() * (h / a) - d2 * th2.sin();
-                let gap = (h1_ab - h1_ac).abs();
-                if best.map_or(true, |b| gap < b.0) {
-                    best = Some((gap, (h1_ab + h1_ac) / 2.0, th1, th2));
-                }
+                hypotheses.push(((h1_ab - h1_ac).abs(), (h1_ab + h1_ac) / 2.0, th1, th2));
             }
         }
-        let (gap, h1, th1, th2) = best.ok_or("no configuration")?;
+        hypotheses.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let (gap, h1, th1, th2) = hypotheses[0];
         if gap > H1_DISAGREEMENT_MM {
             return Err(format!(
                 "the two diagonals disagree on the height of A by {gap:.2} mm"
+            ));
+        }
+        // A sign is only meaningful when the elevation is clearly non-zero; otherwise the
+        // runner-up agrees about as well and the choice would be a guess (geometry.md).
+        let runner_up = hypotheses[1..]
+            .iter()
+            .find(|x| (x.2 - th1).abs() + (x.3 - th2).abs() > 1e-3)
+            .map_or(f64::INFINITY, |x| x.0);
+        if runner_up - gap < AMBIGUITY_MARGIN_MM {
+            return Err(format!(
+                "ambiguous: two configurations agree within {:.2} mm",
+                runner_up - gap
             ));
         }
         let (h2, h3) = (h1 + l1 * th1.sin(), h1 + l2 * th2.sin());

@@ -5,8 +5,8 @@
 
 pub mod evaluation;
 pub mod seed;
-#[doc(hidden)]
-pub mod testkit;
+#[cfg(test)]
+pub(crate) mod testkit;
 
 use super::robot::{KinParam, RobotModel};
 use std::fmt;

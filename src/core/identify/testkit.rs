@@ -1,11 +1,13 @@
-//! Test support for the identification code: a seed-like cell built from exact geometry, with
-//! the ground truth beside it. Used by the unit tests, the integration tests and the benches;
-//! not part of the public API (`core::sim` is the full simulator).
+//! Test support for the identification unit tests: a seed-like cell built from exact geometry,
+//! with the ground truth beside it and every sample's exact `t_sensor_jig`. Unlike `core::sim`
+//! it ignores the field of view (the estimators do not care whether a pose was measurable) and
+//! has no noise or jig error unless a test adds them.
 
 use crate::core::data::{CalibrationData, Sample};
 use crate::core::jig::{FivePoints, Jig};
 use crate::core::pose::{Iso3, Pose6, PoseParams};
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
+use crate::core::sim::gaussian;
 use nalgebra::{Translation3, UnitQuaternion, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -181,13 +183,6 @@ fn exact_points(jig: &Jig, t_sensor_jig: &Iso3) -> FivePoints {
         Ok(c) => c.map(|c| c.yz_sensor),
         Err(_) => [Vector2::zeros(); 5],
     }
-}
-
-/// A standard normal variate (Box-Muller), from a seeded generator.
-pub fn gaussian(rng: &mut StdRng) -> f64 {
-    let u1 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// Each pose moved by a random translation (σ per axis, mm) and a random rotation (σ per axis,
