@@ -117,6 +117,8 @@ impl SeedResult {
 /// Inputs the seed estimator refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SeedError {
+    #[error("seed estimator options: {0}")]
+    BadOptions(&'static str),
     #[error("no parameters to identify")]
     NoParameters,
     #[error("parameter {0} is listed twice")]
@@ -178,13 +180,6 @@ struct Estimate {
 }
 
 impl Estimate {
-    fn get(&self, p: ParamId) -> f64 {
-        match p {
-            ParamId::Sensor(k) => self.sensor.0[k],
-            ParamId::Kin(k) => self.robot.param(k),
-        }
-    }
-
     fn add(&self, params: &[ParamId], delta: &DVector<f64>) -> Estimate {
         let mut next = self.clone();
         for (p, d) in params.iter().zip(delta.iter()) {
@@ -417,6 +412,14 @@ pub fn identify(
     params: &[ParamId],
     options: &SeedOptions,
 ) -> Result<SeedResult, SeedError> {
+    if !(options.lambda.is_finite() && options.lambda >= 0.0) {
+        return Err(SeedError::BadOptions("lambda must be a finite number >= 0"));
+    }
+    if !(options.step_tolerance.is_finite() && options.step_tolerance >= 0.0) {
+        return Err(SeedError::BadOptions(
+            "step_tolerance must be a finite number >= 0",
+        ));
+    }
     let pairs = check_inputs(data, t_sensor_jig, params)?;
     let problem = Problem {
         data,
@@ -424,11 +427,7 @@ pub fn identify(
         params,
         pairs,
     };
-    let base_lambda = if options.lambda.is_finite() {
-        options.lambda.max(0.0)
-    } else {
-        SeedOptions::default().lambda
-    };
+    let base_lambda = options.lambda;
     let mut estimate = Estimate {
         robot: data.robot_nominal.clone(),
         sensor: data.t_flange_sensor_nominal,
@@ -474,8 +473,6 @@ pub fn identify(
             }
         }
     };
-    let values: Vec<f64> = params.iter().map(|p| estimate.get(*p)).collect();
-    debug_assert!(values.iter().all(|v| v.is_finite()));
     Ok(SeedResult {
         t_flange_sensor: estimate.sensor,
         robot: estimate.robot,

@@ -329,6 +329,22 @@ fn bad_input_is_refused() {
     let o = SeedOptions::default();
     let all = ParamId::SENSOR_ALL;
     assert_eq!(identify(data, poses, &[], &o), Err(SeedError::NoParameters));
+    for bad in [
+        SeedOptions { lambda: -1.0, ..o },
+        SeedOptions {
+            lambda: f64::NAN,
+            ..o
+        },
+        SeedOptions {
+            step_tolerance: f64::INFINITY,
+            ..o
+        },
+    ] {
+        assert!(matches!(
+            identify(data, poses, &all, &bad),
+            Err(SeedError::BadOptions(_))
+        ));
+    }
     assert_eq!(
         identify(data, poses, &[ParamId::Sensor(0), ParamId::Sensor(0)], &o),
         Err(SeedError::DuplicateParameter(ParamId::Sensor(0)))
