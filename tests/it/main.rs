@@ -2,3 +2,4 @@
 mod dataset_doc;
 mod robot_link;
 mod sensor_link;
+mod solve_cli;
