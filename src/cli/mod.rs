@@ -7,6 +7,7 @@
 
 mod jig_pose;
 pub mod report;
+pub mod simulate;
 pub mod solve;
 
 use clap::{Parser, Subcommand};
@@ -36,6 +37,8 @@ pub struct Cli {
 pub enum Command {
     /// Identify the sensor pose (and optionally kinematic errors) from a dataset file.
     Solve(solve::SolveArgs),
+    /// Write a dataset (and its ground truth) from the built-in simulated cell.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -43,12 +46,15 @@ pub enum Command {
 pub enum CliError {
     #[error(transparent)]
     Solve(#[from] solve::SolveError),
+    #[error(transparent)]
+    Simulate(#[from] simulate::SimulateError),
 }
 
 impl CliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Solve(e) => e.exit_code(),
+            CliError::Simulate(e) => e.exit_code(),
         }
     }
 }
@@ -57,5 +63,6 @@ impl CliError {
 pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
     match &cli.command {
         Command::Solve(args) => solve::run(args, out).map_err(CliError::from),
+        Command::Simulate(args) => simulate::run(args, out).map_err(CliError::from),
     }
 }
