@@ -11,6 +11,8 @@
 //!   - [`core::robot`]: serial chains in standard or modified DH, forward kinematics and the
 //!     derivatives of the flange pose with respect to every kinematic parameter.
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
+//!   - [`core::five_point`]: the jig's pose in the sensor frame from the five points of one
+//!     profile (the seed's closed form, refined by least squares).
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).

@@ -6,6 +6,7 @@
 //! Units: millimetres and radians inside this module; degrees appear only in the edge types
 //! ([`pose::Pose6`], [`robot::DhJointDeg`]) that files and interfaces exchange.
 pub mod data;
+pub mod five_point;
 pub mod identify;
 pub mod jig;
 pub mod measurement;
