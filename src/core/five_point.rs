@@ -9,10 +9,14 @@
 //!    (`h1`). That disagreement selects the hypothesis.
 //! 2. A rigid fit (Kabsch, SVD with the reflection guard) maps those five `{J}` points onto the
 //!    five `{P}` points.
-//! 3. Gauss-Newton moves that pose until the predicted sheet crossings of the jig's *own*
-//!    strings match the measured points. The closed form knows only the ideal prism; the
-//!    refinement makes the pose exact for a measured jig on noise-free data, and on noisy data it
-//!    is the least-squares pose in the coordinates the noise lives in.
+//! 3. Levenberg-Marquardt moves that pose until the predicted sheet crossings of the jig's *own*
+//!    strings (the measurement model of [`super::measurement`]) match the measured points. The
+//!    closed form knows only the ideal prism; the refinement makes the pose exact for a measured
+//!    jig on noise-free data, and on noisy data it is the least-squares pose in the coordinates
+//!    the noise lives in. It runs for the ideal jig too: the cost is a few iterations, and the
+//!    fit residual it leaves is the quality figure that does not depend on the closed form.
+//! 4. Competing hypotheses that come close in `h1` are refined as well; if one of them reaches a
+//!    different pose that fits about as well, the measurement is rejected.
 //!
 //! Why the mirrored labelling needs a hint. The ideal jig is symmetric under the half turn
 //! `(x, y, z) -> (h - x, -y, z)` about the line through the middle of A parallel to `z_J`: it
@@ -26,6 +30,16 @@
 //! pose, and near it (with noise) they give closed-form poses a few tenths of a millimetre apart
 //! that the refinement pulls onto the same least-squares pose. Only two *different* poses that
 //! fit about equally well make a measurement ambiguous.
+//!
+//! Where five points are weak (found in simulation; worth knowing when planning poses):
+//! - A level face (sheet perpendicular to the strings on that face, `θ ≈ 0`): the tilt of the
+//!   sheet along the face is then seen only to second order, through `|AB| = a / cos θ`. With
+//!   noise, `|AB|` falls below `a` about half the time (rejected as too short by default), and
+//!   the two signs give poses millimetres apart that fit equally well (ambiguous).
+//! - A tilt about the axis parallel to B-C only (`θ1 = θ2`) with the sheet near mid-height: the
+//!   hypothesis with both signs flipped, a pose some 15 mm away, then fits almost exactly.
+//! Views in which both faces are clearly tilted (`|θ|` of ten degrees or more) and tilted
+//! differently (`θ1 ≠ θ2`, i.e. a tilt about `z_P` as well as about `y_P`) avoid both.
 
 use super::jig::{FivePoints, Jig, StringId};
 use super::measurement::CrossingModel;
