@@ -38,6 +38,7 @@
 //!   the two signs give poses millimetres apart that fit equally well (ambiguous).
 //! - A tilt about the axis parallel to B-C only (`θ1 = θ2`) with the sheet near mid-height: the
 //!   hypothesis with both signs flipped, a pose some 15 mm away, then fits almost exactly.
+//!
 //! Views in which both faces are clearly tilted (`|θ|` of ten degrees or more) and tilted
 //! differently (`θ1 ≠ θ2`, i.e. a tilt about `z_P` as well as about `y_P`) avoid both.
 
@@ -287,6 +288,7 @@ fn check_tolerances(tol: &FivePointTolerances) -> Result<(), FivePointError> {
             "refine_competitors_within_mm",
             tol.refine_competitors_within_mm,
         ),
+        ("min_fit_gap_mm", tol.min_fit_gap_mm),
         ("same_pose_mm", tol.same_pose_mm),
         ("max_abs_coordinate_mm", tol.max_abs_coordinate_mm),
     ];

@@ -529,6 +529,44 @@ fn rejects_a_view_where_two_sign_combinations_fit_exactly() {
 }
 
 #[test]
+fn rejects_a_view_where_a_different_pose_fits_within_the_noise() {
+    // Near the locus of the test above: the twin's faces disagree by more than the margin, but
+    // once refined it fits the exact points to within the noise allowance.
+    let jig = ideal_jig();
+    let truth = Pose6 {
+        x: -35.0,
+        y: 0.0,
+        z: 200.0,
+        rx: 5.0,
+        ry: 6.0,
+        rz: 0.0,
+    }
+    .to_isometry();
+    let tol = FivePointTolerances::default();
+    match estimate(&points_of(&jig, &truth)) {
+        Err(FivePointError::AmbiguousFit {
+            best_h1,
+            best_rms,
+            other_h1,
+            other_rms,
+        }) => {
+            assert!(other_h1 - best_h1 >= tol.min_margin_mm);
+            assert!(best_rms < 1e-9 && 5f64.sqrt() * other_rms < tol.min_fit_gap_mm);
+        }
+        other => panic!("{other:?}"),
+    }
+    // Without the allowance (noise-free data) the exact pose is found.
+    let exact = jig_pose_from_five_points(
+        &jig,
+        &points_of(&jig, &truth),
+        Labelling::Known,
+        &noise_free_tolerances(),
+    )
+    .unwrap();
+    assert!(pose_distance(&jig, &exact.t_sensor_jig, &truth) < 1e-9);
+}
+
+#[test]
 fn rejects_bad_tolerances_and_jig() {
     let p = placement_a_points();
     let tol = FivePointTolerances {
