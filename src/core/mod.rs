@@ -7,9 +7,12 @@
 //! ([`pose::Pose6`], [`robot::DhJointDeg`]) that files and interfaces exchange.
 pub mod data;
 pub mod five_point;
+pub mod fov;
 pub mod identify;
 pub mod jig;
 pub mod measurement;
+pub mod plan;
 pub mod pose;
+pub mod profile;
 pub mod robot;
 pub mod sim;

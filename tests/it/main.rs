@@ -1,0 +1,4 @@
+//! The one integration-test binary; each module covers one area.
+mod dataset_doc;
+mod robot_link;
+mod sensor_link;
