@@ -140,7 +140,9 @@ impl Default for FivePointTolerances {
             max_h1_disagreement_mm: 3.0,
             min_margin_mm: 1.0,
             string_end_margin_mm: 1.0,
-            max_length_shortfall_mm: 0.0,
+            // Noise and jig error make near-level views fall short of `a` by hundredths of a
+            // millimetre: refusing them cost 19 % of the simulated campaign for no accuracy gain.
+            max_length_shortfall_mm: 0.3,
             max_fit_rms_mm: 0.5,
             refine_competitors_within_mm: 3.0,
             min_fit_gap_mm: 0.15,
