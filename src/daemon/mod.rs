@@ -6,3 +6,4 @@
 pub mod api;
 pub mod atomic;
 pub mod handle;
+pub mod operator;
