@@ -168,7 +168,15 @@ pub async fn run_with<W: Write>(
     let Some(command) = args.command.to_command() else {
         let subscription = connect(addr, &token).await?.subscribe().await?;
         let progress = Progress::default();
-        return follow(subscription, progress, Until::Interrupted, args.json, out, interrupted).await;
+        return follow(
+            subscription,
+            progress,
+            Until::Interrupted,
+            args.json,
+            out,
+            interrupted,
+        )
+        .await;
     };
     if !args.command.follows() {
         let mut client = connect(addr, &token).await?;
@@ -183,11 +191,21 @@ pub async fn run_with<W: Write>(
     progress.mark_baseline();
     let mut client = connect(addr, &token).await?;
     send(&mut client, &command, args.json, out).await?;
-    follow(subscription, progress, Until::NeedsOperator, args.json, out, interrupted).await
+    follow(
+        subscription,
+        progress,
+        Until::NeedsOperator,
+        args.json,
+        out,
+        interrupted,
+    )
+    .await
 }
 
 async fn connect(addr: &str, token: &Option<Token>) -> Result<OperatorClient, CtlError> {
-    Ok(OperatorClient::connect(addr).await?.with_token(token.clone()))
+    Ok(OperatorClient::connect(addr)
+        .await?
+        .with_token(token.clone()))
 }
 
 /// Sends one command and prints the reply; a refusal is printed (with `--json`) and returned.
@@ -563,7 +581,11 @@ pub fn format_reply(command: &Command, result: &Value) -> String {
 
 /// Rows of `key  value` with the values aligned.
 fn aligned(rows: &[(String, String)]) -> String {
-    let width = rows.iter().map(|(k, _)| k.chars().count()).max().unwrap_or(0);
+    let width = rows
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
     rows.iter()
         .map(|(k, v)| format!("{k:<width$}  {v}\n"))
         .collect()
@@ -780,8 +802,8 @@ mod tests {
 
     #[test]
     fn arguments_parse_into_commands() {
-        let cli = Cli::try_parse_from(["ctl", "--json", "start", "night", "--follow"])
-            .expect("parses");
+        let cli =
+            Cli::try_parse_from(["ctl", "--json", "start", "night", "--follow"]).expect("parses");
         assert!(cli.ctl.json);
         assert_eq!(cli.ctl.connect, DEFAULT_CONNECT);
         assert_eq!(
@@ -829,7 +851,10 @@ mod tests {
         });
         let text = format_result(&result);
         let lines: Vec<&str> = text.lines().collect();
-        assert!(lines[0].contains("x mm") && lines[0].contains("rz deg"), "{text}");
+        assert!(
+            lines[0].contains("x mm") && lines[0].contains("rz deg"),
+            "{text}"
+        );
         let sensor: Vec<&str> = lines[1].split_whitespace().collect();
         assert_eq!(
             sensor,
@@ -856,7 +881,10 @@ mod tests {
         assert!(lines[1].starts_with("*  "), "{text}");
         assert!(lines[1].contains("cal-0002"));
         assert!(lines[2].starts_with("   "), "{text}");
-        assert_eq!(format_history(&json!({"calibrations": []})), "no calibrations\n");
+        assert_eq!(
+            format_history(&json!({"calibrations": []})),
+            "no calibrations\n"
+        );
     }
 
     #[test]
@@ -905,11 +933,16 @@ mod tests {
             7,
         ))))));
         progress.mark_baseline();
-        assert!(!progress.needs_operator(), "still the state before `continue`");
+        assert!(
+            !progress.needs_operator(),
+            "still the state before `continue`"
+        );
         let mut measuring = campaign(Phase::Measuring, 7);
         measuring.placement = 2;
         measuring.placement_name = "P3".into();
-        progress.apply(&StreamLine::Status(Box::new(status(Some(measuring.clone())))));
+        progress.apply(&StreamLine::Status(Box::new(status(Some(
+            measuring.clone(),
+        )))));
         assert!(!progress.needs_operator());
         measuring.phase = Phase::AwaitingDecision;
         progress.apply(&StreamLine::Status(Box::new(status(Some(measuring)))));
@@ -923,7 +956,10 @@ mod tests {
         plain.progress("a").expect("write");
         plain.progress("b").expect("write");
         plain.finish().expect("write");
-        assert_eq!(String::from_utf8(plain.into_inner()).expect("utf-8"), "a\nb\n");
+        assert_eq!(
+            String::from_utf8(plain.into_inner()).expect("utf-8"),
+            "a\nb\n"
+        );
         let mut live = Output::new(Vec::new(), true);
         live.progress("a").expect("write");
         live.notice("note").expect("write");
@@ -939,7 +975,12 @@ mod tests {
     fn other_replies_say_ok_and_list_their_fields() {
         assert_eq!(format_reply(&Command::Accept, &Value::Null), "accept: ok");
         assert_eq!(
-            format_reply(&Command::Teach { placement: "P1".into() }, &json!({"placement": "P1"})),
+            format_reply(
+                &Command::Teach {
+                    placement: "P1".into()
+                },
+                &json!({"placement": "P1"})
+            ),
             "teach: ok\nplacement  P1\n"
         );
     }

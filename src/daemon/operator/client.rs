@@ -132,7 +132,7 @@ impl OperatorClient {
         let reply: Reply =
             serde_json::from_slice(&line).map_err(|e| ClientError::BadLine(e.to_string()))?;
         match &reply.id {
-            Some(got) if *got == Value::from(id) => Ok(reply),
+            Some(got) if got.as_u64() == Some(id) => Ok(reply),
             // Errors the server sends before closing carry no id.
             None if !reply.ok => Ok(reply),
             got => Err(ClientError::WrongId {
