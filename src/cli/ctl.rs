@@ -457,8 +457,11 @@ impl Progress {
         if let Some(campaign) = &self.status.campaign {
             notices.extend(phase_notice(campaign));
         }
+        // Moving on means a new phase or campaign. A placement change alone does not count:
+        // status updates may show the next placement a moment before its phase.
         if let Some(baseline) = &self.baseline {
-            if *baseline != mark {
+            let key = |m: &Option<Mark>| m.as_ref().map(|m| (m.campaign.clone(), m.phase));
+            if key(baseline) != key(&mark) {
                 self.moved_on = true;
             }
         }
@@ -937,6 +940,10 @@ mod tests {
             !progress.needs_operator(),
             "still the state before `continue`"
         );
+        let mut next_placement = campaign(Phase::WaitingForJig, 7);
+        next_placement.placement = 2;
+        progress.apply(&StreamLine::Status(Box::new(status(Some(next_placement)))));
+        assert!(!progress.needs_operator(), "the phase has not changed yet");
         let mut measuring = campaign(Phase::Measuring, 7);
         measuring.placement = 2;
         measuring.placement_name = "P3".into();

@@ -174,6 +174,7 @@ impl EngineSide {
                         if let Some(c) = s.campaign.as_mut() {
                             c.placement += 1;
                             c.placement_name = format!("P{}", c.placement + 1);
+                            c.phase = Phase::Measuring;
                         }
                     });
                     self.set_phase(Phase::Measuring);
@@ -1193,12 +1194,13 @@ async fn ctl_follows_a_campaign_until_it_needs_the_operator() {
 }
 
 #[tokio::test]
-async fn ctl_watch_shows_progress_until_interrupted() {
+async fn ctl_watch_shows_progress_until_the_stream_ends() {
     let server = start_server(ANSWERS, |_| {}).await;
     let engine = server.engine.clone();
-    let (seen_tx, seen_rx) = oneshot::channel::<()>();
+    let addr = server.addr;
     let emitter = tokio::spawn(async move {
-        // Wait until the watcher is subscribed, then show it something.
+        // Wait until the watcher is subscribed, show it something, then stop the server: the
+        // server sends what was published before its `shutdown` line.
         while engine.events.receiver_count() == 0 {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
@@ -1220,25 +1222,21 @@ async fn ctl_watch_shows_progress_until_interrupted() {
             pose: "P1-6".into(),
             reason: "string C outside the field of view".into(),
         });
-        tokio::time::sleep(Duration::from_millis(200)).await;
-        let _ = seen_tx.send(());
+        server.shutdown().await
     });
     let mut out = Output::new(Vec::new(), false);
-    let interrupted = async {
-        let _ = seen_rx.await;
-    };
-    timeout(
+    let watched = timeout(
         PATIENCE,
         ctl::run_with(
-            ctl_args(server.addr, CtlCommand::Watch),
+            ctl_args(addr, CtlCommand::Watch),
             &mut out,
-            interrupted,
+            std::future::pending::<()>(),
         ),
     )
     .await
-    .expect("watch ends when interrupted")
-    .expect("watch");
-    emitter.await.expect("emitter");
+    .expect("watch ends with the stream");
+    assert!(matches!(watched, Err(CtlError::StreamEnded)), "{watched:?}");
+    emitter.await.expect("emitter").expect("clean shutdown");
     let text = String::from_utf8(out.into_inner()).expect("utf-8");
     assert!(
         text.lines()
@@ -1251,4 +1249,5 @@ async fn ctl_watch_shows_progress_until_interrupted() {
         "{text}"
     );
     assert!(text.contains("skipped pose P1-6"), "{text}");
+    assert!(text.contains("the daemon is shutting down"), "{text}");
 }

@@ -376,8 +376,10 @@ impl Connection {
         let mut scratch = [0u8; 1024];
         let mut status_open = true;
         loop {
+            // Biased, in this order: what the engine published before a shutdown still goes
+            // out before the `shutdown` line.
             let line = tokio::select! {
-                _ = self.stop.wait_for(|&stop| stop) => StreamLine::Shutdown,
+                biased;
                 event = events.recv() => match event {
                     Ok(event) => StreamLine::Engine(event),
                     Err(broadcast::error::RecvError::Lagged(missed)) => StreamLine::Lagged { missed },
@@ -390,6 +392,7 @@ impl Connection {
                         continue;
                     }
                 },
+                _ = self.stop.wait_for(|&stop| stop) => StreamLine::Shutdown,
                 read = self.reader.get_mut().read(&mut scratch) => match read {
                     Ok(0) | Err(_) => return End::Quiet,
                     Ok(_) => continue,
