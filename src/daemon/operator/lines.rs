@@ -59,7 +59,10 @@ impl<R: AsyncRead + Unpin> LineReader<R> {
             if self.buf.len() > limit {
                 return Ok(Line::TooLong);
             }
-            let room = (limit + 1 - self.buf.len()).min(READ_CHUNK);
+            let room = limit
+                .saturating_add(1)
+                .saturating_sub(self.buf.len())
+                .clamp(1, READ_CHUNK);
             self.buf.reserve(room);
             let read = (&mut self.inner)
                 .take(room as u64)

@@ -530,6 +530,19 @@ mod tests {
     }
 
     #[test]
+    fn deep_nesting_and_huge_numbers_are_errors_not_crashes() {
+        let deep = "[".repeat(100_000);
+        assert_eq!(code(&deep), ErrorCode::BadJson);
+        let deep_object = format!("{{\"cmd\":\"status\",\"x\":{}}}", "[".repeat(100_000));
+        assert_eq!(code(&deep_object), ErrorCode::BadJson);
+        assert_eq!(code(r#"{"id":1e999,"cmd":"status"}"#), ErrorCode::BadJson);
+        let request = parse(r#"{"id":123456789012345678901234567890,"cmd":"status"}"#);
+        // Too big for an integer, so read as a float: still a number id, echoed as such.
+        let id = request.expect("a valid request").id.expect("an id");
+        assert!(id.is_f64(), "{id}");
+    }
+
+    #[test]
     fn an_unknown_command_name_is_clipped_in_the_message() {
         let long = "x".repeat(10_000);
         let err = parse(&format!(r#"{{"cmd":"{long}"}}"#)).expect_err("unknown");

@@ -272,7 +272,6 @@ impl Connection {
             if bytes.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            deadline = Instant::now() + idle_timeout;
             let reply = match parse_request(&bytes) {
                 Err(error) => self.bad_request(error.into_reply())?,
                 Ok(Request {
@@ -290,6 +289,8 @@ impl Connection {
                 },
             };
             self.write(&reply.to_line()).await.map_err(|_| End::Quiet)?;
+            // The client's idle time starts once it has its answer, however long the engine took.
+            deadline = Instant::now() + idle_timeout;
         }
     }
 
