@@ -26,7 +26,7 @@ use tokio::task::JoinSet;
 use tokio::time::{timeout, Instant};
 
 /// Connections beyond the limit that may be in the middle of being told `busy` at once; more
-/// than that are closed without a word, so a flood costs a bounded number of sockets.
+/// than that wait in the kernel's listen backlog, so a flood costs a bounded number of sockets.
 const REJECT_SLOTS: usize = 32;
 /// How long a connection being closed by the server may take to read its last line.
 const CLOSE_GRACE: Duration = Duration::from_millis(500);
@@ -74,6 +74,7 @@ pub async fn serve(
     let shared = Arc::new(Shared { settings, engine });
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut tasks = JoinSet::new();
+    let mut refused: u64 = 0;
     tokio::pin!(shutdown);
     loop {
         // A socket slot before accept: beyond the limit plus the reject slots, new connections
@@ -98,7 +99,11 @@ pub async fn serve(
                 tasks.spawn(conn.run([socket_permit, session]));
             }
             Err(_) => {
-                tracing::warn!(%peer, "operator connection refused: connection limit reached");
+                // Logged at 1, 2, 4, 8, ... refusals: visible, but a flood cannot fill the log.
+                refused += 1;
+                if refused.is_power_of_two() {
+                    tracing::warn!(%peer, refused, "operator connection limit reached");
+                }
                 tasks.spawn(reject_busy(stream, socket_permit));
             }
         }
@@ -184,6 +189,15 @@ enum End {
     Told(WireError),
 }
 
+/// How the request phase of a connection ended, when it ended well.
+enum Requests {
+    PeerLeft,
+    /// The peer asked to subscribe; `id` is echoed in the acknowledgement.
+    Subscribed {
+        id: Option<Value>,
+    },
+}
+
 struct Connection {
     reader: LineReader<OwnedReadHalf>,
     writer: OwnedWriteHalf,
@@ -216,8 +230,8 @@ impl Connection {
     async fn run(mut self, _permits: [OwnedSemaphorePermit; 2]) {
         tracing::debug!(peer = %self.peer, "operator connection opened");
         let end = match self.requests().await {
-            Ok(Some(subscribe_id)) => self.stream_events(subscribe_id).await,
-            Ok(None) => End::Quiet,
+            Ok(Requests::Subscribed { id }) => self.stream_events(id).await,
+            Ok(Requests::PeerLeft) => End::Quiet,
             Err(end) => end,
         };
         if let End::Told(error) = end {
@@ -233,9 +247,8 @@ impl Connection {
         tracing::debug!(peer = %self.peer, "operator connection closed");
     }
 
-    /// Answers requests until the peer leaves (`Ok(None)`), subscribes (`Ok(Some(id))`) or
-    /// must be closed (`Err`).
-    async fn requests(&mut self) -> Result<Option<Option<Value>>, End> {
+    /// Answers requests until the peer leaves or subscribes, or until it must be closed (`Err`).
+    async fn requests(&mut self) -> Result<Requests, End> {
         let idle_timeout = self.shared.settings.idle_timeout;
         let mut deadline = Instant::now() + idle_timeout;
         loop {
@@ -255,7 +268,7 @@ impl Connection {
                         format!("no complete request within {} ms", idle_timeout.as_millis()),
                     )))
                 }
-                Ok(Err(_)) | Ok(Ok(Line::Eof)) => return Ok(None),
+                Ok(Err(_)) | Ok(Ok(Line::Eof)) => return Ok(Requests::PeerLeft),
                 Ok(Ok(Line::TooLong)) => {
                     return Err(End::Told(WireError::new(
                         ErrorCode::TooLong,
@@ -278,7 +291,7 @@ impl Connection {
                     id,
                     body: RequestBody::Subscribe,
                     ..
-                }) => return Ok(Some(id)),
+                }) => return Ok(Requests::Subscribed { id }),
                 Ok(Request {
                     id,
                     token,
