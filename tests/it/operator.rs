@@ -33,19 +33,26 @@ struct Behaviour {
     answers: bool,
     /// Started campaigns take their samples on their own, like a real campaign would.
     runs_campaigns: bool,
+    /// How long each answer takes.
+    answer_delay: Duration,
 }
 
 const ANSWERS: Behaviour = Behaviour {
     answers: true,
     runs_campaigns: false,
+    answer_delay: Duration::ZERO,
 };
 const RUNS_CAMPAIGNS: Behaviour = Behaviour {
-    answers: true,
     runs_campaigns: true,
+    ..ANSWERS
 };
 const HUNG: Behaviour = Behaviour {
     answers: false,
-    runs_campaigns: false,
+    ..ANSWERS
+};
+const SLOW: Behaviour = Behaviour {
+    answer_delay: Duration::from_millis(600),
+    ..ANSWERS
 };
 
 const SAMPLES_PER_PLACEMENT: usize = 2;
@@ -98,7 +105,12 @@ fn spawn_engine(behaviour: Behaviour) -> (EngineHandle, EngineSide) {
         while let Some(EngineRequest { command, reply }) = commands.recv().await {
             engine.received.lock().expect("lock").push(command.clone());
             if engine.behaviour.answers {
-                let _ = reply.send(engine.answer(command));
+                let answer = engine.answer(command);
+                let delay = engine.behaviour.answer_delay;
+                tokio::spawn(async move {
+                    tokio::time::sleep(delay).await;
+                    let _ = reply.send(answer);
+                });
             } else {
                 unanswered.push(reply);
             }
@@ -499,6 +511,17 @@ async fn a_hung_engine_gets_a_timeout_and_status_still_answers() {
     );
     let status = client.call(Command::Status).await.expect("status");
     assert_eq!(status["robot"], "ready");
+}
+
+#[tokio::test]
+async fn a_slow_answer_does_not_count_as_the_client_idling() {
+    let server = start_server(SLOW, |s| s.idle_timeout = Duration::from_millis(300)).await;
+    let mut client = OperatorClient::connect(server.addr).await.expect("connect");
+    client.call(Command::Verify).await.expect("slow verify");
+    client
+        .call(Command::Verify)
+        .await
+        .expect("the connection is still open");
 }
 
 // ---------------------------------------------------------------------------------------------
