@@ -1,2 +1,5 @@
-//! The integration tests: one binary, one module per area.
+//! The one integration-test binary; each module covers one area.
+mod dataset_doc;
 mod operator;
+mod robot_link;
+mod sensor_link;
