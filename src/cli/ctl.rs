@@ -639,20 +639,44 @@ fn pose_numbers(value: Option<&Value>) -> Option<[f64; 6]> {
     Some(numbers)
 }
 
+/// A pose on one line: `x y z` mm, then `rx ry rz` degrees.
+fn pose_text(pose: [f64; 6]) -> String {
+    format!(
+        "{:.3} {:.3} {:.3} mm, {:.4} {:.4} {:.4} deg",
+        pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]
+    )
+}
+
+/// Member names under which results carry the sensor pose and its standard deviations.
+const POSE_KEYS: [&str; 2] = ["t_flange_sensor", "sensor"];
+const STD_KEYS: [&str; 2] = ["t_flange_sensor_std", "sensor_std"];
+
+/// The first of `keys` in `object` that holds a pose.
+fn find_pose<'a>(object: &Map<String, Value>, keys: &[&'a str]) -> Option<(&'a str, [f64; 6])> {
+    keys.iter()
+        .find_map(|&key| pose_numbers(object.get(key)).map(|pose| (key, pose)))
+}
+
 /// The identification result: the sensor pose as a table (value and, when given, standard
-/// deviation), then the other fields. Reads `t_flange_sensor` and `t_flange_sensor_std`
-/// (objects with `x y z` in mm and `rx ry rz` in degrees), as `protocol/operator.md` describes.
+/// deviation), then the other fields. The engine answers `{"campaign", "result": {..}}` with
+/// the pose as `sensor`/`sensor_std`; `t_flange_sensor`/`t_flange_sensor_std` are read too,
+/// at the top or inside `result` (objects with `x y z` in mm and `rx ry rz` in degrees).
 pub fn format_result(result: &Value) -> String {
-    let Some(object) = result.as_object() else {
+    let Some(top) = result.as_object() else {
         return format_value(result);
     };
+    // The inner `result` object's fields are listed with the outer ones.
+    let mut fields = top.clone();
+    if let Some(Value::Object(inner)) = fields.remove("result") {
+        fields.extend(inner);
+    } else if let Some(inner) = top.get("result") {
+        fields.insert("result".into(), inner.clone());
+    }
     let mut text = String::new();
-    let pose = pose_numbers(object.get("t_flange_sensor"));
-    let std = pose_numbers(object.get("t_flange_sensor_std"));
-    if let Some(pose) = pose {
-        let header = ["x mm", "y mm", "z mm", "rx deg", "ry deg", "rz deg"];
+    if let Some((pose_key, pose)) = find_pose(&fields, &POSE_KEYS) {
+        fields.remove(pose_key);
         text.push_str(&format!("{:<8}", ""));
-        for h in header {
+        for h in ["x mm", "y mm", "z mm", "rx deg", "ry deg", "rz deg"] {
             text.push_str(&format!("{h:>11}"));
         }
         text.push('\n');
@@ -661,7 +685,8 @@ pub fn format_result(result: &Value) -> String {
             text.push_str(&format!("{v:>11.4}"));
         }
         text.push('\n');
-        if let Some(std) = std {
+        if let Some((std_key, std)) = find_pose(&fields, &STD_KEYS) {
+            fields.remove(std_key);
             text.push_str(&format!("{:<8}", "± std"));
             for v in std {
                 text.push_str(&format!("{v:>11.4}"));
@@ -669,25 +694,18 @@ pub fn format_result(result: &Value) -> String {
             text.push('\n');
         }
     }
-    let rest: Map<String, Value> = object
-        .iter()
-        .filter(|(k, _)| {
-            !(pose.is_some() && k.as_str() == "t_flange_sensor"
-                || std.is_some() && k.as_str() == "t_flange_sensor_std")
-        })
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    text.push_str(&format_value(&Value::Object(rest)));
+    text.push_str(&format_value(&Value::Object(fields)));
     text
 }
 
-/// History: one row per calibration, `*` marking the active one. Reads an array of objects,
-/// or the first array inside an object; other shapes are shown as they are.
+/// History: one row per calibration, `*` marking the active one. Reads the engine's
+/// `{"active": id, "calibrations": [..]}`, or any array of objects (an `"active": true` member
+/// marks the active row).
 pub fn format_history(result: &Value) -> String {
-    let rows = match result {
-        Value::Array(rows) => rows,
+    let (rows, active_id) = match result {
+        Value::Array(rows) => (rows, None),
         Value::Object(object) => match object.values().find_map(Value::as_array) {
-            Some(rows) => rows,
+            Some(rows) => (rows, object.get("active").and_then(Value::as_str)),
             None => return format_value(result),
         },
         _ => return format_value(result),
@@ -695,27 +713,45 @@ pub fn format_history(result: &Value) -> String {
     if rows.is_empty() {
         return "no calibrations\n".to_owned();
     }
-    let Some(columns) = rows.first().and_then(Value::as_object).map(|first| {
-        first
-            .iter()
-            .filter(|(k, v)| k.as_str() != "active" && !v.is_object() && !v.is_array())
-            .map(|(k, _)| k.clone())
-            .collect::<Vec<_>>()
-    }) else {
+    let Some(first) = rows.first().and_then(Value::as_object) else {
         return format_value(result);
     };
-    let mut table: Vec<Vec<String>> = vec![std::iter::once(String::new())
-        .chain(columns.iter().cloned())
-        .collect()];
+    // Scalar members as columns (the file format tag and the convention repeat on every row:
+    // left out), then the sensor pose.
+    let columns: Vec<String> = first
+        .iter()
+        .filter(|(k, v)| {
+            !matches!(k.as_str(), "active" | "format" | "pose_convention")
+                && !v.is_object()
+                && !v.is_array()
+        })
+        .map(|(k, _)| k.clone())
+        .collect();
+    let pose_key = POSE_KEYS
+        .into_iter()
+        .find(|key| pose_numbers(first.get(*key)).is_some());
+    let mut header = vec![String::new()];
+    header.extend(columns.iter().cloned());
+    header.extend(pose_key.map(str::to_owned));
+    let mut table = vec![header];
     for row in rows {
-        let active = row.get("active").and_then(Value::as_bool) == Some(true);
+        let id = row.get("id").and_then(Value::as_str);
+        let active = row.get("active").and_then(Value::as_bool) == Some(true)
+            || (active_id.is_some() && id == active_id);
         let mut cells = vec![if active { "*" } else { "" }.to_owned()];
         for column in &columns {
             cells.push(row.get(column).map(scalar_text).unwrap_or_default());
         }
+        if let Some(key) = pose_key {
+            cells.push(
+                pose_numbers(row.get(key))
+                    .map(pose_text)
+                    .unwrap_or_default(),
+            );
+        }
         table.push(cells);
     }
-    let widths: Vec<usize> = (0..=columns.len())
+    let widths: Vec<usize> = (0..table[0].len())
         .map(|i| {
             table
                 .iter()
@@ -737,11 +773,15 @@ pub fn format_history(result: &Value) -> String {
         .collect()
 }
 
+/// One value on one line: strings bare, poses as numbers with units, the rest as JSON.
 fn scalar_text(value: &Value) -> String {
     match value {
-        Value::String(s) => s.clone(),
-        Value::Null => String::new(),
-        other => clip(&other.to_string(), 120),
+        Value::String(s) => clip(s, 200),
+        Value::Null => "-".to_owned(),
+        other => match pose_numbers(Some(other)) {
+            Some(pose) => pose_text(pose),
+            None => clip(&other.to_string(), 200),
+        },
     }
 }
 
@@ -752,16 +792,23 @@ fn clip(text: &str, max: usize) -> String {
     }
 }
 
-/// Any result: nothing for `null` or `{}`, aligned `key  value` rows for an object, the value
-/// itself otherwise.
+/// Any result: nothing for `null` or `{}`, aligned `key  value` rows for an object (members
+/// of nested objects as `key.member`, one level deep), the value itself otherwise.
 pub fn format_value(value: &Value) -> String {
     match value {
         Value::Null => String::new(),
         Value::Object(object) => {
-            let rows: Vec<(String, String)> = object
-                .iter()
-                .map(|(k, v)| (k.clone(), scalar_text(v)))
-                .collect();
+            let mut rows: Vec<(String, String)> = Vec::new();
+            for (key, value) in object {
+                match value {
+                    Value::Object(inner) if pose_numbers(Some(value)).is_none() => {
+                        for (member, v) in inner {
+                            rows.push((format!("{key}.{member}"), scalar_text(v)));
+                        }
+                    }
+                    other => rows.push((key.clone(), scalar_text(other))),
+                }
+            }
             aligned(&rows)
         }
         other => format!("{}\n", scalar_text(other)),
@@ -847,7 +894,6 @@ mod tests {
     fn result_shows_the_sensor_pose_table_with_std() {
         let result = json!({
             "campaign": "c-0003",
-            "convention": "trans-rz-ry-rx",
             "t_flange_sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0},
             "t_flange_sensor_std": {"x": 0.01, "y": 0.02, "z": 0.03, "rx": 0.001, "ry": 0.002, "rz": 0.003},
             "rms_mm": 0.048
@@ -865,7 +911,7 @@ mod tests {
         );
         assert!(lines[2].starts_with("± std"), "{text}");
         assert!(lines[2].ends_with("0.0030"), "{text}");
-        assert!(text.contains("rms_mm      0.048"), "{text}");
+        assert!(text.contains("rms_mm    0.048"), "{text}");
         assert!(!text.contains("t_flange_sensor"), "{text}");
         // Without a pose the fields are listed as they are.
         let text = format_result(&json!({"campaign": "c-1", "state": "none yet"}));
@@ -873,19 +919,82 @@ mod tests {
     }
 
     #[test]
+    fn result_reads_the_engines_nested_shape() {
+        let result = json!({
+            "campaign": "c-0003",
+            "result": {
+                "sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0},
+                "sensor_std": {"x": 0.01, "y": 0.02, "z": 0.03, "rx": 0.001, "ry": 0.002, "rz": 0.003},
+                "method": "ml",
+                "summary": {"rms_mm": 0.048, "samples": 21}
+            }
+        });
+        let text = format_result(&result);
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(
+            lines[1].starts_with("sensor ") && lines[1].contains("150.0000"),
+            "{text}"
+        );
+        assert!(
+            lines[2].starts_with("± std") && lines[2].contains("0.0300"),
+            "{text}"
+        );
+        let rows: Vec<Vec<&str>> = lines
+            .iter()
+            .map(|l| l.split_whitespace().collect())
+            .collect();
+        for expected in [
+            vec!["campaign", "c-0003"],
+            vec!["method", "ml"],
+            vec!["summary.rms_mm", "0.048"],
+            vec!["summary.samples", "21"],
+        ] {
+            assert!(rows.contains(&expected), "{expected:?} in\n{text}");
+        }
+        assert!(!text.contains("sensor_std"), "{text}");
+    }
+
+    #[test]
     fn history_marks_the_active_calibration() {
-        let history = json!([
-            {"id": "cal-0002", "accepted": "2024-05-02T10:00:00Z", "active": true},
-            {"id": "cal-0001", "accepted": "2024-04-01T09:00:00Z", "active": false}
-        ]);
+        let pose = json!({"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0});
+        let history = json!({
+            "active": "cal-0002",
+            "calibrations": [
+                {"format": "scpcal.calibration/1", "id": "cal-0002", "campaign": "c-0003",
+                 "accepted_unix_s": 1714644000, "pose_convention": "trans-rz-ry-rx",
+                 "t_flange_sensor": pose, "method": "ml"},
+                {"format": "scpcal.calibration/1", "id": "cal-0001", "campaign": "c-0001",
+                 "accepted_unix_s": 1711962000, "pose_convention": "trans-rz-ry-rx",
+                 "t_flange_sensor": pose, "method": "seed"}
+            ]
+        });
         let text = format_history(&history);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3, "{text}");
+        assert!(
+            lines[0].contains("campaign") && lines[0].contains("t_flange_sensor"),
+            "{text}"
+        );
+        assert!(!lines[0].contains("format"), "{text}");
         assert!(lines[1].starts_with("*  "), "{text}");
-        assert!(lines[1].contains("cal-0002"));
-        assert!(lines[2].starts_with("   "), "{text}");
+        assert!(lines[1].contains("cal-0002"), "{text}");
+        assert!(
+            lines[1].contains("1.500 -2.250 150.000 mm, 0.1000 -0.2000 90.0000 deg"),
+            "{text}"
+        );
+        assert!(
+            lines[2].starts_with("   ") && lines[2].contains("cal-0001"),
+            "{text}"
+        );
+        // A plain array with per-row flags works too.
+        let text = format_history(&json!([
+            {"id": "cal-0002", "active": false},
+            {"id": "cal-0001", "active": true}
+        ]));
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(lines[2].starts_with("*  cal-0001"), "{text}");
         assert_eq!(
-            format_history(&json!({"calibrations": []})),
+            format_history(&json!({"active": null, "calibrations": []})),
             "no calibrations\n"
         );
     }
@@ -989,6 +1098,22 @@ mod tests {
                 &json!({"placement": "P1"})
             ),
             "teach: ok\nplacement  P1\n"
+        );
+        let accepted = json!({
+            "calibration": "cal-0003",
+            "t_flange_sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0}
+        });
+        assert_eq!(
+            format_reply(&Command::Accept, &accepted),
+            "accept: ok\ncalibration      cal-0003\n\
+             t_flange_sensor  1.500 -2.250 150.000 mm, 0.1000 -0.2000 90.0000 deg\n"
+        );
+        assert_eq!(
+            format_reply(
+                &Command::Abort,
+                &json!({"aborted": true, "stop_sent": true})
+            ),
+            "abort: ok\naborted    true\nstop_sent  true\n"
         );
     }
 

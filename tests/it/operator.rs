@@ -75,12 +75,35 @@ fn idle_status() -> Status {
     }
 }
 
+fn sensor_pose() -> Value {
+    json!({"x": 1.52, "y": -2.31, "z": 150.04, "rx": 0.12, "ry": -0.45, "rz": 90.02})
+}
+
+/// The shapes the campaign engine answers `result` and `history` with.
 fn sample_result() -> Value {
     json!({
         "campaign": "c-0001",
-        "convention": "trans-rz-ry-rx",
-        "t_flange_sensor": {"x": 1.52, "y": -2.31, "z": 150.04, "rx": 0.12, "ry": -0.45, "rz": 90.02},
-        "t_flange_sensor_std": {"x": 0.01, "y": 0.01, "z": 0.02, "rx": 0.002, "ry": 0.002, "rz": 0.003},
+        "result": {
+            "sensor": sensor_pose(),
+            "sensor_std": {"x": 0.01, "y": 0.01, "z": 0.02, "rx": 0.002, "ry": 0.002, "rz": 0.003},
+            "method": "ml",
+            "summary": {"rms_mm": 0.04},
+        },
+    })
+}
+
+fn calibration(id: &str, campaign: &str) -> Value {
+    json!({
+        "format": "scpcal.calibration/1",
+        "id": id,
+        "campaign": campaign,
+        "accepted_unix_s": 1714644000u64,
+        "pose_convention": "trans-rz-ry-rx",
+        "t_flange_sensor": sensor_pose(),
+        "t_flange_sensor_std": null,
+        "robot": null,
+        "method": "ml",
+        "summary": {"rms_mm": 0.04},
     })
 }
 
@@ -198,9 +221,8 @@ impl EngineSide {
                 ))),
             },
             Command::Abort => {
-                let id = self.campaign().map(|c| c.id).unwrap_or_default();
                 self.set_phase(Phase::Aborted);
-                Ok(json!({ "aborted": id }))
+                Ok(json!({ "aborted": true, "stop_sent": true }))
             }
             Command::Resume => match phase {
                 Some(Phase::Paused | Phase::Interrupted) => {
@@ -215,12 +237,15 @@ impl EngineSide {
                 None | Some("c-0001") => Ok(sample_result()),
                 Some(other) => Err(EngineError::NotFound(format!("campaign {other}"))),
             },
-            Command::Accept => Ok(json!({ "calibration": "cal-0003" })),
+            Command::Accept => Ok(json!({
+                "calibration": "cal-0003",
+                "t_flange_sensor": sensor_pose(),
+            })),
             Command::Reject => Ok(Value::Null),
-            Command::History => Ok(json!([
-                {"id": "cal-0002", "accepted": "2024-05-02T10:00:00Z", "active": true},
-                {"id": "cal-0001", "accepted": "2024-04-01T09:00:00Z", "active": false},
-            ])),
+            Command::History => Ok(json!({
+                "active": "cal-0002",
+                "calibrations": [calibration("cal-0002", "c-0002"), calibration("cal-0001", "c-0001")],
+            })),
             Command::Rollback { calibration } if calibration == "cal-0001" => Ok(Value::Null),
             Command::Rollback { calibration } => {
                 Err(EngineError::NotFound(format!("calibration {calibration}")))
@@ -426,12 +451,12 @@ async fn every_command_round_trips_through_the_engine() {
         0.04
     );
     let aborted = client.call(Command::Abort).await.expect("abort");
-    assert_eq!(aborted["aborted"], "c-0001");
+    assert_eq!(aborted["aborted"], true);
     let result = client
         .call(Command::Result { campaign: None })
         .await
         .expect("result");
-    assert_eq!(result["t_flange_sensor"]["z"], 150.04);
+    assert_eq!(result["result"]["sensor"]["z"], 150.04);
     assert_eq!(
         refused_code(
             client
@@ -448,7 +473,7 @@ async fn every_command_round_trips_through_the_engine() {
     );
     client.call(Command::Reject).await.expect("reject");
     let history = client.call(Command::History).await.expect("history");
-    assert_eq!(history[0]["active"], true);
+    assert_eq!(history["active"], "cal-0002");
     client
         .call(Command::Rollback {
             calibration: "cal-0001".into(),
@@ -1133,7 +1158,10 @@ async fn ctl_prints_status_and_results_for_people_and_json_for_scripts() {
     result.expect("history");
     let reply: Reply = serde_json::from_str(text.trim()).expect("one JSON reply");
     assert!(reply.ok);
-    assert_eq!(reply.result.expect("result")[0]["id"], "cal-0002");
+    assert_eq!(
+        reply.result.expect("result")["calibrations"][0]["id"],
+        "cal-0002"
+    );
 
     // A refusal: printed as JSON with --json, and exit code 1 either way.
     let mut args = ctl_args(server.addr, CtlCommand::Continue { follow: false });
