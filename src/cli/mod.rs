@@ -5,6 +5,7 @@
 //! the BSD `sysexits` ones, so a service manager can tell "don't restart, the input is bad"
 //! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
 
+pub mod ctl;
 mod jig_pose;
 pub mod report;
 pub mod simulate;

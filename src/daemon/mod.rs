@@ -9,4 +9,5 @@ pub mod api;
 pub mod atomic;
 pub mod config;
 pub mod handle;
+pub mod operator;
 pub mod store;
