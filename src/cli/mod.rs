@@ -6,7 +6,10 @@
 //! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
 
 pub mod ctl;
+pub mod daemon;
+pub mod demo;
 mod jig_pose;
+pub mod mock_cell;
 pub mod report;
 pub mod simulate;
 pub mod solve;
@@ -40,6 +43,16 @@ pub enum Command {
     Solve(solve::SolveArgs),
     /// Write a dataset (and its ground truth) from the built-in simulated cell.
     Simulate(simulate::SimulateArgs),
+    /// Run the calibration daemon (systemd: `Type=notify`).
+    Serve(daemon::ServeArgs),
+    /// Validate a configuration file and exit (78 when it is wrong).
+    CheckConfig(daemon::CheckConfigArgs),
+    /// The operator's client: talk to a running daemon.
+    Ctl(ctl::CtlArgs),
+    /// Serve a simulated cell's robot and sensor endpoints (for tests and trials).
+    MockCell(mock_cell::MockCellArgs),
+    /// The whole system on the built-in simulated cell: mock devices, daemon, a full campaign.
+    Demo(demo::DemoArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -49,6 +62,14 @@ pub enum CliError {
     Solve(#[from] solve::SolveError),
     #[error(transparent)]
     Simulate(#[from] simulate::SimulateError),
+    #[error(transparent)]
+    Daemon(#[from] daemon::DaemonCliError),
+    #[error(transparent)]
+    Ctl(#[from] ctl::CtlError),
+    #[error(transparent)]
+    MockCell(#[from] mock_cell::MockCellCliError),
+    #[error(transparent)]
+    Demo(#[from] demo::DemoError),
 }
 
 impl CliError {
@@ -56,6 +77,10 @@ impl CliError {
         match self {
             CliError::Solve(e) => e.exit_code(),
             CliError::Simulate(e) => e.exit_code(),
+            CliError::Daemon(e) => e.exit_code(),
+            CliError::Ctl(e) => e.exit_code(),
+            CliError::MockCell(e) => e.exit_code(),
+            CliError::Demo(e) => e.exit_code(),
         }
     }
 }
@@ -65,5 +90,18 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
     match &cli.command {
         Command::Solve(args) => solve::run(args, out).map_err(CliError::from),
         Command::Simulate(args) => simulate::run(args, out).map_err(CliError::from),
+        Command::Serve(args) => daemon::serve(args).map_err(CliError::from),
+        Command::CheckConfig(args) => daemon::check_config(args, out).map_err(CliError::from),
+        Command::Ctl(args) => {
+            let runtime = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| CliError::Daemon(daemon::DaemonCliError::Runtime(e)))?;
+            runtime
+                .block_on(ctl::run(args.clone()))
+                .map_err(CliError::from)
+        }
+        Command::MockCell(args) => mock_cell::run(args, out).map_err(CliError::from),
+        Command::Demo(args) => demo::run(args, out).map_err(CliError::from),
     }
 }

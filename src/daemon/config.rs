@@ -10,9 +10,12 @@ use crate::core::fov::SensorFov;
 use crate::core::identify::ParamId;
 use crate::core::jig::{Jig, JigString, StringId};
 use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
+use crate::core::profile::ExtractionSettings;
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
 use crate::core::sim::SimConfig;
-use crate::devices::robot::{MotionLimits, MoveTarget};
+use crate::daemon::operator::OperatorConfig;
+use crate::devices::robot::{MotionLimits, MoveTarget, RobotLinkConfig};
+use crate::devices::sensor::SensorLinkConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -26,6 +29,10 @@ pub struct RawConfig {
     pub jig: RawJig,
     pub sensor: RawSensor,
     pub state: RawState,
+    /// How the daemon reaches the robot controller and the sensor.
+    pub links: RawLinks,
+    #[serde(default)]
+    pub operator: OperatorConfig,
     #[serde(default)]
     pub noise: NoiseFigures,
     #[serde(default)]
@@ -80,6 +87,16 @@ pub struct RawSensor {
     pub nominal: Pose6,
     #[serde(default)]
     pub fov: SensorFov,
+    /// How the strings are found in a profile.
+    #[serde(default)]
+    pub extraction: ExtractionSettings,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLinks {
+    pub robot: RobotLinkConfig,
+    pub sensor: SensorLinkConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -154,7 +171,7 @@ impl Default for CampaignDefaults {
         CampaignDefaults {
             default: "default".into(),
             retakes: 2,
-            max_h1_disagreement_mm: 1.0,
+            max_h1_disagreement_mm: 3.0,
         }
     }
 }
@@ -232,6 +249,9 @@ pub struct Settings {
     pub jig: Jig,
     pub t_flange_sensor_nominal: PoseParams,
     pub fov: SensorFov,
+    pub extraction: ExtractionSettings,
+    pub links: RawLinks,
+    pub operator: OperatorConfig,
     pub state_dir: PathBuf,
     pub noise: NoiseFigures,
     pub method: Method,
@@ -492,6 +512,23 @@ impl Settings {
                 "all six numbers must be finite".into(),
             ));
         }
+        raw.links
+            .robot
+            .validate()
+            .map_err(|e| (FieldPath::at(&[key("links"), key("robot")]), e.to_string()))?;
+        raw.links
+            .sensor
+            .validate()
+            .map_err(|e| (FieldPath::at(&[key("links"), key("sensor")]), e.to_string()))?;
+        raw.operator
+            .validate()
+            .map_err(|e| (FieldPath::at(&[key("operator")]), e.to_string()))?;
+        raw.sensor.extraction.validate().map_err(|e| {
+            (
+                FieldPath::at(&[key("sensor"), key("extraction")]),
+                e.to_string(),
+            )
+        })?;
         raw.sensor
             .fov
             .validate()
@@ -575,6 +612,9 @@ impl Settings {
             jig,
             t_flange_sensor_nominal: raw.sensor.nominal.to_params(),
             fov: raw.sensor.fov,
+            extraction: raw.sensor.extraction.clone(),
+            links: raw.links.clone(),
+            operator: raw.operator.clone(),
             state_dir: raw.state.directory.clone(),
             noise: raw.noise,
             method: raw.estimator.method,

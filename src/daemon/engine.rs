@@ -16,13 +16,16 @@
 use super::api::{CampaignStatus, Command, EngineError, Event, Phase, Status};
 use super::config::{PoseSource, Settings};
 use super::handle::{EngineInbox, Request};
-use super::store::{CalibrationRecord, CampaignRecord, PlannedPlacement, SkippedPose, Store, StoreError};
+use super::store::{
+    CalibrationRecord, CampaignRecord, PlannedPlacement, SkippedPose, Store, StoreError,
+};
 use crate::core::data::{CalibrationData, Sample};
 use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
 use crate::core::jig::FivePoints;
 use crate::core::pose::{Iso3, Pose6};
+use crate::core::profile::{extract_five_points, label_reported_points};
 use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController};
-use crate::devices::sensor::LineSensor;
+use crate::devices::sensor::{LineSensor, Measurement};
 use crate::format::dataset::Dataset;
 use serde_json::{json, Value};
 use std::future::Future;
@@ -55,7 +58,8 @@ impl Current {
     /// The next pose of the current placement not yet measured or skipped.
     fn next_pose(&self) -> Option<usize> {
         let p = self.record.placement;
-        (0..self.record.plan.get(p)?.poses_deg.len()).find(|k| !self.is_done(&self.record.sample_id(p, *k)))
+        (0..self.record.plan.get(p)?.poses_deg.len())
+            .find(|k| !self.is_done(&self.record.sample_id(p, *k)))
     }
 
     fn status(&self) -> CampaignStatus {
@@ -65,7 +69,11 @@ impl Current {
             name: r.name.clone(),
             phase: r.phase,
             placement: r.placement,
-            placement_name: r.plan.get(r.placement).map(|p| p.name.clone()).unwrap_or_default(),
+            placement_name: r
+                .plan
+                .get(r.placement)
+                .map(|p| p.name.clone())
+                .unwrap_or_default(),
             placements: r.plan.len(),
             samples: self.dataset.data.samples.len(),
             planned: r.planned(),
@@ -96,7 +104,12 @@ fn storage(e: StoreError) -> EngineError {
 impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// Opens the engine on a state directory and finds an unfinished campaign, which is marked
     /// interrupted: nothing moves until an operator resumes it.
-    pub fn new(settings: Arc<Settings>, config_text: String, store: Store, devices: Devices<R, S>) -> Result<Self, StoreError> {
+    pub fn new(
+        settings: Arc<Settings>,
+        config_text: String,
+        store: Store,
+        devices: Devices<R, S>,
+    ) -> Result<Self, StoreError> {
         let mut engine = Engine {
             settings,
             config_text,
@@ -111,13 +124,18 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             let mut record = engine.store.load_record(&id)?;
             if !record.phase.is_terminal() {
                 let dataset = match engine.store.load_dataset_text(&id)? {
-                    Some(text) => Dataset::from_json_str(&text).map_err(|e| StoreError::Corrupt {
-                        path: engine.store.dataset_path(&id),
-                        message: e.to_string(),
-                    })?,
+                    Some(text) => {
+                        Dataset::from_json_str(&text).map_err(|e| StoreError::Corrupt {
+                            path: engine.store.dataset_path(&id),
+                            message: e.to_string(),
+                        })?
+                    }
                     None => Dataset::new(engine.empty_data(&record)),
                 };
-                if matches!(record.phase, Phase::Preflight | Phase::Measuring | Phase::Identifying | Phase::Paused) {
+                if matches!(
+                    record.phase,
+                    Phase::Preflight | Phase::Measuring | Phase::Identifying | Phase::Paused
+                ) {
                     let was = record.phase;
                     record.phase = Phase::Interrupted;
                     record.reason = Some(format!(
@@ -169,7 +187,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let mut beat = tokio::time::interval(HEARTBEAT);
         loop {
             let phase = self.current.as_ref().map(|c| c.record.phase);
-            let busy = matches!(phase, Some(Phase::Preflight | Phase::Measuring | Phase::Identifying));
+            let busy = matches!(
+                phase,
+                Some(Phase::Preflight | Phase::Measuring | Phase::Identifying)
+            );
             if busy {
                 tokio::select! {
                     biased;
@@ -197,7 +218,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
         }
         if let Some(c) = self.current.as_mut() {
-            if matches!(c.record.phase, Phase::Preflight | Phase::Measuring | Phase::Identifying) {
+            if matches!(
+                c.record.phase,
+                Phase::Preflight | Phase::Measuring | Phase::Identifying
+            ) {
                 c.record.phase = Phase::Interrupted;
                 c.record.reason = Some("the daemon was stopped".into());
                 let _ = self.store.save_record(&c.record);
@@ -225,16 +249,24 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let settings = self.settings.clone();
         let events = inbox.events.clone();
         let outcome = match cur.record.phase {
-            Phase::Preflight => race(preflight(&mut self.devices, &settings, cur), &mut inbox.commands, &passive).await,
+            Phase::Preflight => {
+                race(
+                    preflight(&mut self.devices, &settings, cur),
+                    &mut inbox.commands,
+                    &passive,
+                )
+                .await
+            }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
-                    let step = measure_pose(&mut self.devices, &settings, &self.store, cur, k, &events);
+                    let step =
+                        measure_pose(&mut self.devices, &settings, &self.store, cur, k, &events);
                     race(step, &mut inbox.commands, &passive).await
                 }
                 None => Raced::Done(Ok(end_of_placement(cur))),
             },
             Phase::Identifying => {
-                let job = identify_job(settings.clone(), cur.dataset.clone());
+                let job = identify_job(settings.clone(), self.store.dataset_path(&cur.record.id));
                 race(job, &mut inbox.commands, &passive).await
             }
             _ => return true,
@@ -245,10 +277,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Abort(req) => {
                 // The step was dropped above (inside `race`); stop whatever motion it started.
                 let stop = self.devices.robot.stop().await;
-                self.transition(Phase::Aborted, Some("aborted by the operator".into()), &inbox.events);
+                self.transition(
+                    Phase::Aborted,
+                    Some("aborted by the operator".into()),
+                    &inbox.events,
+                );
                 let _ = req.reply.send(match stop {
                     Ok(()) => Ok(json!({"aborted": true, "stop_sent": true})),
-                    Err(e) => Ok(json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()})),
+                    Err(e) => Ok(
+                        json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()}),
+                    ),
                 });
             }
             Raced::Closed => {}
@@ -263,8 +301,13 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Next::Stay => {}
             Next::Phase(phase, reason) => self.transition(phase, reason, events),
             Next::Identified(out) => {
-                let Some(cur) = self.current.as_mut() else { return };
-                match self.store.save_result(&cur.record.id, &out.result, &out.report) {
+                let Some(cur) = self.current.as_mut() else {
+                    return;
+                };
+                match self
+                    .store
+                    .save_result(&cur.record.id, &out.result, &out.report)
+                {
                     Ok(()) => {
                         let _ = events.send(Event::Result {
                             campaign: cur.record.id.clone(),
@@ -272,15 +315,26 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         });
                         self.transition(Phase::AwaitingDecision, None, events);
                     }
-                    Err(e) => self.transition(Phase::Paused, Some(format!("cannot save the result: {e}")), events),
+                    Err(e) => self.transition(
+                        Phase::Paused,
+                        Some(format!("cannot save the result: {e}")),
+                        events,
+                    ),
                 }
             }
         }
     }
 
     /// Moves the campaign to `phase`, persisting before announcing.
-    fn transition(&mut self, phase: Phase, reason: Option<String>, events: &broadcast::Sender<Event>) {
-        let Some(cur) = self.current.as_mut() else { return };
+    fn transition(
+        &mut self,
+        phase: Phase,
+        reason: Option<String>,
+        events: &broadcast::Sender<Event>,
+    ) {
+        let Some(cur) = self.current.as_mut() else {
+            return;
+        };
         cur.record.phase = phase;
         cur.record.reason = reason.clone();
         let (phase, reason) = match self.store.save_record(&cur.record) {
@@ -306,24 +360,36 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.publish(inbox);
     }
 
-    async fn execute(&mut self, command: Command, inbox: &EngineInbox) -> Result<Value, EngineError> {
+    async fn execute(
+        &mut self,
+        command: Command,
+        inbox: &EngineInbox,
+    ) -> Result<Value, EngineError> {
         let events = &inbox.events;
         let phase = self.current.as_ref().map(|c| c.record.phase);
         match command {
             Command::Status => to_value(&self.status()),
-            Command::Result { campaign } => passive_result(&self.store, campaign, self.current.as_ref()),
+            Command::Result { campaign } => {
+                passive_result(&self.store, campaign, self.current.as_ref())
+            }
             Command::History => passive_history(&self.store),
             Command::Start { campaign } => {
                 if let Some(p) = phase.filter(|p| !p.is_terminal()) {
                     return Err(EngineError::WrongPhase(format!(
                         "campaign {} is {}: abort it or finish it first",
-                        self.current.as_ref().map(|c| c.record.id.as_str()).unwrap_or(""),
+                        self.current
+                            .as_ref()
+                            .map(|c| c.record.id.as_str())
+                            .unwrap_or(""),
                         phase_name(p)
                     )));
                 }
                 let name = campaign.unwrap_or_else(|| self.settings.raw.campaign.default.clone());
                 let plan = self.plan(&name)?;
-                let record = self.store.create_campaign(&name, &self.config_text, plan).map_err(storage)?;
+                let record = self
+                    .store
+                    .create_campaign(&name, &self.config_text, plan)
+                    .map_err(storage)?;
                 let dataset = Dataset::new(self.empty_data(&record));
                 let id = record.id.clone();
                 self.current = Some(Current { record, dataset });
@@ -338,7 +404,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Command::Resume => {
                 let cur = self.expect_phase(&[Phase::Paused, Phase::Interrupted])?;
-                let next = if cur.dataset.data.samples.is_empty() { Phase::Preflight } else { Phase::Measuring };
+                let next = if cur.dataset.data.samples.is_empty() {
+                    Phase::Preflight
+                } else {
+                    Phase::Measuring
+                };
                 self.transition(next, None, events);
                 Ok(json!({"phase": next}))
             }
@@ -347,7 +417,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     return Err(EngineError::WrongPhase("no campaign is running".into()));
                 };
                 let stop = self.devices.robot.stop().await;
-                self.transition(Phase::Aborted, Some(format!("aborted by the operator while {}", phase_name(p))), events);
+                self.transition(
+                    Phase::Aborted,
+                    Some(format!("aborted by the operator while {}", phase_name(p))),
+                    events,
+                );
                 Ok(json!({"aborted": true, "stop_sent": stop.is_ok()}))
             }
             Command::Accept => {
@@ -365,19 +439,27 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Command::Reject => {
                 self.expect_phase(&[Phase::AwaitingDecision])?;
-                self.transition(Phase::Rejected, Some("rejected by the operator".into()), events);
+                self.transition(
+                    Phase::Rejected,
+                    Some("rejected by the operator".into()),
+                    events,
+                );
                 Ok(json!({"rejected": true}))
             }
             Command::Rollback { calibration } => {
                 let record = self.store.rollback(&calibration).map_err(|e| match e {
-                    StoreError::NotFound { .. } => EngineError::NotFound(format!("calibration {calibration}")),
+                    StoreError::NotFound { .. } => {
+                        EngineError::NotFound(format!("calibration {calibration}"))
+                    }
                     e => storage(e),
                 })?;
                 Ok(json!({"active": record.id, "t_flange_sensor": record.t_flange_sensor}))
             }
             Command::Teach { placement } => {
                 if placement.trim().is_empty() || placement.len() > 64 {
-                    return Err(EngineError::Invalid("placement name must be 1-64 characters".into()));
+                    return Err(EngineError::Invalid(
+                        "placement name must be 1-64 characters".into(),
+                    ));
                 }
                 let joints = self
                     .devices
@@ -401,7 +483,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 "campaign {} is {}; this needs it {}",
                 c.record.id,
                 phase_name(c.record.phase),
-                allowed.iter().map(|p| phase_name(*p)).collect::<Vec<_>>().join(" or ")
+                allowed
+                    .iter()
+                    .map(|p| phase_name(*p))
+                    .collect::<Vec<_>>()
+                    .join(" or ")
             ))),
             None => Err(EngineError::WrongPhase("no campaign".into())),
         }
@@ -410,11 +496,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// The poses of a configured campaign. Generated placements start with their taught pose
     /// alone; the rest is planned once that pose has located the jig.
     fn plan(&self, name: &str) -> Result<Vec<PlannedPlacement>, EngineError> {
-        let placements = self
-            .settings
-            .campaigns
-            .get(name)
-            .ok_or_else(|| EngineError::NotFound(format!("campaign `{name}` in the configuration")))?;
+        let placements = self.settings.campaigns.get(name).ok_or_else(|| {
+            EngineError::NotFound(format!("campaign `{name}` in the configuration"))
+        })?;
         let taught = self.store.taught().map_err(storage)?;
         Ok(placements
             .iter()
@@ -422,7 +506,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 name: p.name.clone(),
                 poses_deg: match &p.poses {
                     PoseSource::Explicit(poses) => poses.clone(),
-                    PoseSource::Generated(g) => vec![taught.get(&p.name).cloned().unwrap_or_else(|| g.taught_deg.clone())],
+                    PoseSource::Generated(g) => vec![taught
+                        .get(&p.name)
+                        .cloned()
+                        .unwrap_or_else(|| g.taught_deg.clone())],
                 },
             })
             .collect())
@@ -431,17 +518,27 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// Measures the first poses of the current placement and reports how well the active
     /// calibration makes the jig stand still.
     async fn verify(&mut self, inbox: &EngineInbox) -> Result<Value, EngineError> {
-        if let Some(p) = self.current.as_ref().map(|c| c.record.phase).filter(|p| matches!(p, Phase::Preflight | Phase::Measuring | Phase::Identifying)) {
-            return Err(EngineError::WrongPhase(format!("a campaign is {}", phase_name(p))));
+        if let Some(p) = self
+            .current
+            .as_ref()
+            .map(|c| c.record.phase)
+            .filter(|p| matches!(p, Phase::Preflight | Phase::Measuring | Phase::Identifying))
+        {
+            return Err(EngineError::WrongPhase(format!(
+                "a campaign is {}",
+                phase_name(p)
+            )));
         }
-        let active = self
-            .store
-            .active()
-            .map_err(storage)?
-            .ok_or_else(|| EngineError::NotFound("active calibration (accept one first)".into()))?;
+        let active =
+            self.store.active().map_err(storage)?.ok_or_else(|| {
+                EngineError::NotFound("active calibration (accept one first)".into())
+            })?;
         let default = self.settings.raw.campaign.default.clone();
         let plan = self.plan(&default)?;
-        let placement = self.current.as_ref().map_or(0, |c| c.record.placement.min(plan.len().saturating_sub(1)));
+        let placement = self
+            .current
+            .as_ref()
+            .map_or(0, |c| c.record.placement.min(plan.len().saturating_sub(1)));
         let poses: Vec<Vec<f64>> = plan[placement].poses_deg.iter().take(3).cloned().collect();
         let t_flange_sensor = active.t_flange_sensor.to_isometry();
         let mut origins = Vec::new();
@@ -455,10 +552,17 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 .robot_nominal
                 .t_base_flange(&joints.iter().map(|v| v.to_radians()).collect::<Vec<_>>())
                 .map_err(|e| EngineError::Device(e.to_string()))?;
-            origins.push((t_base_flange * t_flange_sensor * t_sensor_jig).translation.vector);
+            origins.push(
+                (t_base_flange * t_flange_sensor * t_sensor_jig)
+                    .translation
+                    .vector,
+            );
         }
         let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
-        let spread = origins.iter().map(|o| (o - mean).norm()).fold(0.0, f64::max);
+        let spread = origins
+            .iter()
+            .map(|o| (o - mean).norm())
+            .fold(0.0, f64::max);
         let _ = inbox;
         Ok(json!({"calibration": active.id, "poses": poses.len(), "max_deviation_mm": spread}))
     }
@@ -479,7 +583,11 @@ enum Raced<T> {
 
 /// Runs `fut` while answering commands that do not need the devices. `abort` cancels it
 /// (the future is dropped before this returns, so the caller can send STOP at once).
-async fn race<T>(fut: impl Future<Output = T>, commands: &mut mpsc::Receiver<Request>, passive: &Passive<'_>) -> Raced<T> {
+async fn race<T>(
+    fut: impl Future<Output = T>,
+    commands: &mut mpsc::Receiver<Request>,
+    passive: &Passive<'_>,
+) -> Raced<T> {
     tokio::pin!(fut);
     let mut beat = tokio::time::interval(HEARTBEAT);
     loop {
@@ -518,7 +626,11 @@ fn to_value<T: serde::Serialize>(v: &T) -> Result<Value, EngineError> {
     serde_json::to_value(v).map_err(|e| EngineError::Invalid(e.to_string()))
 }
 
-fn passive_result(store: &Store, campaign: Option<String>, current: Option<&Current>) -> Result<Value, EngineError> {
+fn passive_result(
+    store: &Store,
+    campaign: Option<String>,
+    current: Option<&Current>,
+) -> Result<Value, EngineError> {
     let id = match campaign {
         Some(id) => id,
         None => match current {
@@ -530,12 +642,17 @@ fn passive_result(store: &Store, campaign: Option<String>, current: Option<&Curr
                 .ok_or_else(|| EngineError::NotFound("campaign (none has run yet)".into()))?,
         },
     };
-    if !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+    if !id
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
         return Err(EngineError::Invalid(format!("`{id}` is not a campaign id")));
     }
     match store.load_result(&id) {
         Ok(Some(r)) => Ok(json!({"campaign": id, "result": r})),
-        Ok(None) => Err(EngineError::NotFound(format!("result of campaign {id} (not identified yet)"))),
+        Ok(None) => Err(EngineError::NotFound(format!(
+            "result of campaign {id} (not identified yet)"
+        ))),
         Err(e) => Err(storage(e)),
     }
 }
@@ -546,9 +663,15 @@ fn passive_history(store: &Store) -> Result<Value, EngineError> {
     Ok(json!({"active": active, "calibrations": history}))
 }
 
-fn calibration_record(store: &Store, campaign: &str, result: &Value) -> Result<CalibrationRecord, EngineError> {
-    let pose = |key: &str| -> Option<Pose6> { serde_json::from_value(result.get(key)?.clone()).ok() };
-    let t_flange_sensor = pose("sensor").ok_or_else(|| EngineError::Invalid("the result has no `sensor` pose".into()))?;
+fn calibration_record(
+    store: &Store,
+    campaign: &str,
+    result: &Value,
+) -> Result<CalibrationRecord, EngineError> {
+    let pose =
+        |key: &str| -> Option<Pose6> { serde_json::from_value(result.get(key)?.clone()).ok() };
+    let t_flange_sensor = pose("sensor")
+        .ok_or_else(|| EngineError::Invalid("the result has no `sensor` pose".into()))?;
     Ok(CalibrationRecord {
         format: CalibrationRecord::FORMAT.into(),
         id: store.next_calibration_id().map_err(storage)?,
@@ -558,15 +681,27 @@ fn calibration_record(store: &Store, campaign: &str, result: &Value) -> Result<C
         t_flange_sensor,
         t_flange_sensor_std: pose("sensor_std"),
         robot: result.get("robot").cloned(),
-        method: result.get("method").and_then(|m| m.as_str()).unwrap_or("unknown").into(),
+        method: result
+            .get("method")
+            .and_then(|m| m.as_str())
+            .unwrap_or("unknown")
+            .into(),
         summary: result.get("summary").cloned().unwrap_or(Value::Null),
     })
 }
 
 /// Device state before the first move: reachable, servo on, no e-stop, no fault; every planned
 /// pose inside the limits. The first pose's measurement then proves the jig is in view.
-async fn preflight<R: RobotController, S: LineSensor>(devices: &mut Devices<R, S>, settings: &Settings, cur: &mut Current) -> Result<Next, String> {
-    let identity = devices.robot.identify().await.map_err(|e| format!("preflight: robot controller: {e}"))?;
+async fn preflight<R: RobotController, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    settings: &Settings,
+    cur: &mut Current,
+) -> Result<Next, String> {
+    let identity = devices
+        .robot
+        .identify()
+        .await
+        .map_err(|e| format!("preflight: robot controller: {e}"))?;
     if identity.axis_count != settings.robot_nominal.joint_count() {
         return Ok(Next::Phase(
             Phase::Failed,
@@ -577,11 +712,19 @@ async fn preflight<R: RobotController, S: LineSensor>(devices: &mut Devices<R, S
             )),
         ));
     }
-    let state = devices.robot.state().await.map_err(|e| format!("preflight: robot state: {e}"))?;
+    let state = devices
+        .robot
+        .state()
+        .await
+        .map_err(|e| format!("preflight: robot state: {e}"))?;
     if let Some(problem) = state_problem(&state) {
         return Err(format!("preflight: {problem}"));
     }
-    devices.sensor.ping().await.map_err(|e| format!("preflight: sensor: {e}"))?;
+    devices
+        .sensor
+        .ping()
+        .await
+        .map_err(|e| format!("preflight: sensor: {e}"))?;
     let limits = robot_limits(settings);
     for (p, placement) in cur.record.plan.iter().enumerate() {
         for (k, q) in placement.poses_deg.iter().enumerate() {
@@ -590,7 +733,13 @@ async fn preflight<R: RobotController, S: LineSensor>(devices: &mut Devices<R, S
                 speed_pct: settings.speed_percent,
             };
             if let Err(e) = limits.check(&target) {
-                return Ok(Next::Phase(Phase::Failed, Some(format!("preflight: pose {}: {e}", cur.record.sample_id(p, k)))));
+                return Ok(Next::Phase(
+                    Phase::Failed,
+                    Some(format!(
+                        "preflight: pose {}: {e}",
+                        cur.record.sample_id(p, k)
+                    )),
+                ));
             }
         }
     }
@@ -613,12 +762,16 @@ fn robot_limits(settings: &Settings) -> RobotLimits {
     RobotLimits {
         joint_min_deg: settings.limits.joint_min_deg.clone(),
         joint_max_deg: settings.limits.joint_max_deg.clone(),
-        max_speed_pct: settings.limits.max_speed_percent,
+        max_speed_pct: settings.limits.max_speed_pct,
     }
 }
 
 /// Moves to `q_deg`, waits until settled, reads the joints and triggers the sensor.
-async fn move_and_measure<R: RobotController, S: LineSensor>(devices: &mut Devices<R, S>, settings: &Settings, q_deg: &[f64]) -> Result<(Vec<f64>, Result<FivePoints, String>), String> {
+async fn move_and_measure<R: RobotController, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    settings: &Settings,
+    q_deg: &[f64],
+) -> Result<(Vec<f64>, Result<FivePoints, String>), String> {
     let target = MoveTarget {
         joints_deg: q_deg.to_vec(),
         speed_pct: settings.speed_percent,
@@ -628,27 +781,52 @@ async fn move_and_measure<R: RobotController, S: LineSensor>(devices: &mut Devic
         .move_and_settle(&target)
         .await
         .map_err(|e| format!("robot: {e}"))?;
-    let joints = devices.robot.read_joints().await.map_err(|e| format!("robot: {e}"))?;
+    let joints = devices
+        .robot
+        .read_joints()
+        .await
+        .map_err(|e| format!("robot: {e}"))?;
     let points = read_five_points(devices, settings).await;
     Ok((joints, points))
 }
 
 /// One trigger, extracted to five points. A device failure is an `Err` of the outer
 /// function in the caller; a measurement that fails the extraction is `Err` here (retaken).
-async fn read_five_points<R, S: LineSensor>(devices: &mut Devices<R, S>, settings: &Settings) -> Result<FivePoints, String> {
-    let reading = devices.sensor.trigger().await.map_err(|e| format!("sensor: {e}"))?;
-    crate::devices::sensor::five_points_of(&reading, &settings.jig, &settings.extraction).map_err(|e| e.to_string())
+async fn read_five_points<R, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    settings: &Settings,
+) -> Result<FivePoints, String> {
+    let reading = devices
+        .sensor
+        .trigger()
+        .await
+        .map_err(|e| format!("sensor: {e}"))?;
+    let extraction = match &reading {
+        Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
+        Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
+    };
+    extraction
+        .map(|e| e.points)
+        .map_err(|e| format!("profile {}: {e}", reading.frame_counter()))
 }
 
 /// The quality gate: a jig pose from the five points whose two `h1` agree.
-fn gate(settings: &Settings, points: &Result<FivePoints, String>) -> Result<(Iso3, FivePoints), String> {
+fn gate(
+    settings: &Settings,
+    points: &Result<FivePoints, String>,
+) -> Result<(Iso3, FivePoints), String> {
     let points = points.as_ref().map_err(|e| e.clone())?;
     let tol = FivePointTolerances {
         max_h1_disagreement_mm: settings.raw.campaign.max_h1_disagreement_mm,
         ..FivePointTolerances::default()
     };
-    let est = jig_pose_from_five_points(&settings.jig, points, Labelling::Unknown, &tol).map_err(|e| e.to_string())?;
-    let labelled = if est.mirrored { mirror(points) } else { *points };
+    let est = jig_pose_from_five_points(&settings.jig, points, Labelling::Unknown, &tol)
+        .map_err(|e| e.to_string())?;
+    let labelled = if est.mirrored {
+        mirror(points)
+    } else {
+        *points
+    };
     Ok((est.t_sensor_jig, labelled))
 }
 
@@ -673,7 +851,11 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();
-    let state = devices.robot.state().await.map_err(|e| format!("robot: {e}"))?;
+    let state = devices
+        .robot
+        .state()
+        .await
+        .map_err(|e| format!("robot: {e}"))?;
     if let Some(problem) = state_problem(&state) {
         return Err(problem);
     }
@@ -693,8 +875,12 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
                 };
                 let mut next = cur.dataset.clone();
                 next.data.samples.push(sample);
-                let json = next.to_json_string().map_err(|e| format!("sample {id}: {e}"))?;
-                store.save_dataset(&cur.record.id, &json).map_err(|e| format!("cannot save sample {id}: {e}"))?;
+                let json = next
+                    .to_json_string()
+                    .map_err(|e| format!("sample {id}: {e}"))?;
+                store
+                    .save_dataset(&cur.record.id, &json)
+                    .map_err(|e| format!("cannot save sample {id}: {e}"))?;
                 cur.dataset = next;
                 let _ = events.send(Event::Sample {
                     campaign: cur.record.id.clone(),
@@ -710,7 +896,9 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     if p == 0 && cur.dataset.data.samples.is_empty() && k == 0 {
         return Ok(Next::Phase(
             Phase::Failed,
-            Some(format!("preflight: the first pose does not see the jig: {last_reason}")),
+            Some(format!(
+                "preflight: the first pose does not see the jig: {last_reason}"
+            )),
         ));
     }
     let skipped = SkippedPose {
@@ -718,7 +906,9 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
         reason: last_reason.clone(),
     };
     cur.record.skipped.push(skipped);
-    store.save_record(&cur.record).map_err(|e| format!("cannot record the skip of {id}: {e}"))?;
+    store
+        .save_record(&cur.record)
+        .map_err(|e| format!("cannot record the skip of {id}: {e}"))?;
     let _ = events.send(Event::Skipped {
         campaign: cur.record.id.clone(),
         pose: id,
@@ -738,12 +928,21 @@ fn end_of_placement(cur: &Current) -> Next {
 
 /// The identification on a blocking thread. Dropping the returned future (abort) abandons
 /// the result; the thread finishes its few milliseconds of arithmetic and is discarded.
-async fn identify_job(settings: Arc<Settings>, dataset: Dataset) -> Result<Next, String> {
+async fn identify_job(
+    settings: Arc<Settings>,
+    dataset: std::path::PathBuf,
+) -> Result<Next, String> {
     let job = tokio::task::spawn_blocking(move || super::identify::identify(&settings, &dataset));
     match job.await {
         Ok(Ok(out)) => Ok(Next::Identified(out)),
-        Ok(Err(reason)) => Ok(Next::Phase(Phase::Failed, Some(format!("identification: {reason}")))),
-        Err(e) => Ok(Next::Phase(Phase::Failed, Some(format!("identification crashed: {e}")))),
+        Ok(Err(reason)) => Ok(Next::Phase(
+            Phase::Failed,
+            Some(format!("identification: {reason}")),
+        )),
+        Err(e) => Ok(Next::Phase(
+            Phase::Failed,
+            Some(format!("identification crashed: {e}")),
+        )),
     }
 }
 

@@ -8,6 +8,9 @@
 pub mod api;
 pub mod atomic;
 pub mod config;
+pub mod engine;
 pub mod handle;
+pub mod identify;
 pub mod operator;
+pub mod service;
 pub mod store;

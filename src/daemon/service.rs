@@ -9,7 +9,7 @@ use super::handle::EngineHandle;
 use super::operator;
 use super::store::{Store, StoreError};
 use crate::devices::robot::{MotionLimits, RobotClient};
-use crate::devices::sensor::SensorClient;
+use crate::devices::sensor::TcpLineSensor;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -66,40 +66,80 @@ pub async fn serve(config_path: &Path) -> Result<(), ServeError> {
 }
 
 /// The service proper, with its shutdown trigger supplied (tests and `demo` use their own).
-pub async fn run(settings: Arc<Settings>, config_text: String, shutdown: watch::Receiver<bool>) -> Result<(), ServeError> {
+pub async fn run(
+    settings: Arc<Settings>,
+    config_text: String,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(), ServeError> {
+    let listen = settings.operator.listen;
+    let listener = tokio::net::TcpListener::bind(listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: listen.to_string(),
+            source,
+        })?;
+    run_on(settings, config_text, listener, shutdown).await
+}
+
+/// [`run`] on an operator listener already bound (tests and `demo` bind 127.0.0.1:0).
+pub async fn run_on(
+    settings: Arc<Settings>,
+    config_text: String,
+    listener: tokio::net::TcpListener,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(), ServeError> {
     let store = Store::open(&settings.state_dir)?;
     let limits = MotionLimits {
         joint_min_deg: settings.limits.joint_min_deg.clone(),
         joint_max_deg: settings.limits.joint_max_deg.clone(),
-        max_speed_pct: settings.limits.max_speed_percent,
+        max_speed_pct: settings.limits.max_speed_pct,
     };
-    let robot = RobotClient::from_config(&settings.links.robot, limits).map_err(|e| ServeError::Setup(format!("links.robot: {e}")))?;
-    let sensor = SensorClient::from_config(&settings.links.sensor).map_err(|e| ServeError::Setup(format!("links.sensor: {e}")))?;
+    let robot = RobotClient::from_config(&settings.links.robot, limits)
+        .map_err(|e| ServeError::Setup(format!("links.robot: {e}")))?;
+    let sensor = TcpLineSensor::new(settings.links.sensor.clone())
+        .map_err(|e| ServeError::Setup(format!("links.sensor: {e}")))?;
     let operator_settings = settings
         .operator
         .validate()
         .map_err(|e| ServeError::Setup(format!("operator: {e}")))?;
-    let listener = tokio::net::TcpListener::bind(operator_settings.listen)
-        .await
-        .map_err(|source| ServeError::Bind {
-            addr: operator_settings.listen.to_string(),
-            source,
-        })?;
+    let listen = listener
+        .local_addr()
+        .map(|a| a.to_string())
+        .unwrap_or_default();
     let (handle, inbox) = EngineHandle::channel(64);
-    let engine = Engine::new(settings.clone(), config_text, store, Devices { robot, sensor })?;
+    let engine = Engine::new(
+        settings.clone(),
+        config_text,
+        store,
+        Devices { robot, sensor },
+    )?;
     let heartbeat = engine.heartbeat();
     let engine_task = tokio::spawn(engine.run(inbox, wait_true(shutdown.clone())));
-    let server = tokio::spawn(operator::serve(listener, operator_settings, handle.clone(), wait_true(shutdown.clone())));
+    let server = tokio::spawn(operator::serve(
+        listener,
+        operator_settings,
+        handle.clone(),
+        wait_true(shutdown.clone()),
+    ));
 
-    notify(&[sd_notify::NotifyState::Ready, sd_notify::NotifyState::Status("ready")]);
-    tracing::info!(listen = %settings.operator.listen, state = %settings.state_dir.display(), "scpcal ready");
+    notify(&[
+        sd_notify::NotifyState::Ready,
+        sd_notify::NotifyState::Status("ready"),
+    ]);
+    tracing::info!(%listen, state = %settings.state_dir.display(), "scpcal ready");
     let watchdog = tokio::spawn(watchdog_and_status(handle.clone(), heartbeat));
 
     let mut down = shutdown.clone();
     let _ = down.wait_for(|v| *v).await;
-    notify(&[sd_notify::NotifyState::Stopping, sd_notify::NotifyState::Status("stopping")]);
+    notify(&[
+        sd_notify::NotifyState::Stopping,
+        sd_notify::NotifyState::Status("stopping"),
+    ]);
     tracing::info!("shutting down: stopping motion and persisting");
-    if tokio::time::timeout(SHUTDOWN_BUDGET, engine_task).await.is_err() {
+    if tokio::time::timeout(SHUTDOWN_BUDGET, engine_task)
+        .await
+        .is_err()
+    {
         tracing::error!("the engine did not stop within {:?}", SHUTDOWN_BUDGET);
     }
     let _ = tokio::time::timeout(Duration::from_secs(2), server).await;
@@ -133,7 +173,10 @@ async fn watchdog_and_status(handle: EngineHandle, heartbeat: Arc<AtomicU64>) {
             s.sensor,
             s.campaign
                 .as_ref()
-                .map(|c| format!(", campaign {} {:?} {}/{}", c.id, c.phase, c.samples, c.planned))
+                .map(|c| format!(
+                    ", campaign {} {:?} {}/{}",
+                    c.id, c.phase, c.samples, c.planned
+                ))
                 .unwrap_or_default()
         );
         if line != last_status {

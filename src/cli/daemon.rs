@@ -1,0 +1,73 @@
+//! `scpcal serve` and `scpcal check-config`: the daemon's entry points.
+
+use super::{EXIT_CONFIG, EXIT_FAILURE};
+use crate::daemon::config;
+use crate::daemon::service::{self, ServeError};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// The configuration file (see config/scpcal.toml).
+    #[arg(long)]
+    pub config: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CheckConfigArgs {
+    /// The configuration file to check.
+    pub file: PathBuf,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonCliError {
+    #[error(transparent)]
+    Serve(#[from] ServeError),
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    #[error("{0}")]
+    Runtime(std::io::Error),
+}
+
+impl DaemonCliError {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            DaemonCliError::Serve(e) if e.is_configuration() => EXIT_CONFIG,
+            DaemonCliError::Config(_) => EXIT_CONFIG,
+            _ => EXIT_FAILURE,
+        }
+    }
+}
+
+pub fn serve(args: &ServeArgs) -> Result<(), DaemonCliError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(DaemonCliError::Runtime)?;
+    runtime.block_on(service::serve(&args.config))?;
+    Ok(())
+}
+
+/// Loads and validates the file, touching nothing else.
+pub fn check_config(args: &CheckConfigArgs, out: &mut dyn Write) -> Result<(), DaemonCliError> {
+    let s = config::load(&args.file)?;
+    let poses: usize = s
+        .campaigns
+        .values()
+        .flat_map(|c| c.iter())
+        .map(|p| match &p.poses {
+            config::PoseSource::Explicit(v) => v.len(),
+            config::PoseSource::Generated(g) => g.count,
+        })
+        .sum();
+    let _ = writeln!(
+        out,
+        "{}: ok ({} joints, {} campaigns, {} poses, state directory {})",
+        args.file.display(),
+        s.robot_nominal.joint_count(),
+        s.campaigns.len(),
+        poses,
+        s.state_dir.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,262 @@
+//! `scpcal demo`: the whole product on the built-in simulated cell, in one process.
+//!
+//! The mock cell serves the robot and sensor protocols on 127.0.0.1; the daemon runs against
+//! it over those real sockets, exactly as `scpcal serve` would; the demo then acts as the
+//! operator over the operator port: start, move the jig when asked, accept. At the end it
+//! prints the report and the error of the accepted SCP against the simulated ground truth.
+
+use super::EXIT_FAILURE;
+use crate::core::pose::Pose6;
+use crate::daemon::api::{Command, Event, Phase};
+use crate::daemon::config::{RawConfig, Settings};
+use crate::daemon::operator::protocol::StreamLine;
+use crate::daemon::operator::{OperatorClient, OperatorConfig};
+use crate::daemon::service;
+use crate::devices::robot::LinkConfig;
+use crate::mock::cell::{MockCell, MockCellConfig};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The documented example configuration: the demo runs its default campaign.
+const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
+
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// State directory for the demo's daemon (default: a fresh temporary directory).
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
+    /// Seed of the simulated cell.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Joint speed of the simulated controller at 100 %, deg/s (lower it for realistic motion
+    /// times).
+    #[arg(long, default_value_t = 3000.0)]
+    pub joint_speed_deg_s: f64,
+    /// Print the final result as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("demo: {0}")]
+pub struct DemoError(String);
+
+impl DemoError {
+    pub fn exit_code(&self) -> u8 {
+        EXIT_FAILURE
+    }
+}
+
+fn err(e: impl std::fmt::Display) -> DemoError {
+    DemoError(e.to_string())
+}
+
+pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(err)?;
+    runtime.block_on(demo(args, out))
+}
+
+async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
+    let mut cell_config = MockCellConfig::default();
+    cell_config.sim.seed = args.seed;
+    cell_config.max_joint_speed_deg_s = args.joint_speed_deg_s;
+    let cell = MockCell::start(&cell_config).await.map_err(err)?;
+
+    let temp = tempdir()?;
+    let state_dir = args.state_dir.clone().unwrap_or_else(|| temp.clone());
+    let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(err)?;
+    raw.links.robot.link = LinkConfig::Tcp {
+        address: cell.robot_addr().to_string(),
+    };
+    raw.links.sensor.address = cell.sensor_addr().to_string();
+    raw.state.directory = state_dir.clone();
+    raw.operator = OperatorConfig::default();
+    raw.sim = Some(cell_config.sim.clone());
+    let config_text = toml::to_string(&raw).map_err(err)?;
+    let settings = Arc::new(
+        Settings::from_raw(raw).map_err(|(path, message)| err(format!("{path}: {message}")))?,
+    );
+
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .map_err(err)?;
+    let operator_addr = listener.local_addr().map_err(err)?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let daemon = tokio::spawn(service::run_on(settings, config_text, listener, stop_rx));
+    writeln!(
+        out,
+        "simulated cell: robot {} sensor {}; daemon operator port {}; state {}",
+        cell.robot_addr(),
+        cell.sensor_addr(),
+        operator_addr,
+        state_dir.display()
+    )
+    .map_err(err)?;
+
+    let outcome = drive(&cell, &operator_addr.to_string(), &state_dir, args, out).await;
+    let _ = stop_tx.send(true);
+    let _ = tokio::time::timeout(Duration::from_secs(15), daemon).await;
+    if args.state_dir.is_none() {
+        let _ = std::fs::remove_dir_all(&temp);
+    }
+    outcome
+}
+
+/// Acts as the operator: start, follow, move the jig when asked, accept.
+async fn drive(
+    cell: &MockCell,
+    addr: &str,
+    state_dir: &std::path::Path,
+    args: &DemoArgs,
+    out: &mut dyn Write,
+) -> Result<(), DemoError> {
+    let mut control = OperatorClient::connect(addr).await.map_err(err)?;
+    let mut events = OperatorClient::connect(addr)
+        .await
+        .map_err(err)?
+        .subscribe()
+        .await
+        .map_err(err)?;
+    let started = control
+        .call(Command::Start { campaign: None })
+        .await
+        .map_err(err)?;
+    writeln!(
+        out,
+        "started campaign {}",
+        started["campaign"].as_str().unwrap_or("?")
+    )
+    .map_err(err)?;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(300);
+    loop {
+        let line = tokio::time::timeout_at(deadline, events.next())
+            .await
+            .map_err(|_| err("the campaign did not finish within 300 s"))?
+            .map_err(err)?;
+        let Some(line) = line else {
+            return Err(err("the daemon closed the event stream"));
+        };
+        match line {
+            StreamLine::Engine(Event::Sample {
+                id,
+                samples,
+                planned,
+                ..
+            }) => {
+                writeln!(out, "  sample {id:<6} saved  ({samples}/{planned})").map_err(err)?;
+            }
+            StreamLine::Engine(Event::Skipped { pose, reason, .. }) => {
+                writeln!(out, "  pose   {pose:<6} skipped: {reason}").map_err(err)?;
+            }
+            StreamLine::Engine(Event::Phase { phase, reason, .. }) => {
+                writeln!(
+                    out,
+                    "phase: {phase:?}{}",
+                    reason.map(|r| format!(" ({r})")).unwrap_or_default()
+                )
+                .map_err(err)?;
+                match phase {
+                    Phase::WaitingForJig => {
+                        let p = cell
+                            .next_placement()
+                            .ok_or_else(|| err("no further jig placement in the simulated cell"))?;
+                        writeln!(
+                            out,
+                            "operator: jig moved to placement {}",
+                            cell.world.truth.placements[p].name
+                        )
+                        .map_err(err)?;
+                        control.call(Command::Continue).await.map_err(err)?;
+                    }
+                    Phase::AwaitingDecision => break,
+                    Phase::Paused | Phase::Failed | Phase::Aborted => {
+                        return Err(err(format!("the campaign stopped: {phase:?}")));
+                    }
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+    }
+    let result = control
+        .call(Command::Result { campaign: None })
+        .await
+        .map_err(err)?;
+    let accepted = control.call(Command::Accept).await.map_err(err)?;
+    let sensor: Pose6 = serde_json::from_value(result["result"]["sensor"].clone()).map_err(err)?;
+    let truth = cell.truth().sensor;
+    let d_pos = ((sensor.x - truth.x).powi(2)
+        + (sensor.y - truth.y).powi(2)
+        + (sensor.z - truth.z).powi(2))
+    .sqrt();
+    let d_ang = [
+        (sensor.rx - truth.rx),
+        (sensor.ry - truth.ry),
+        (sensor.rz - truth.rz),
+    ];
+    if args.json {
+        let summary = serde_json::json!({
+            "result": result["result"],
+            "accepted": accepted,
+            "truth": truth,
+            "error": {"position_mm": d_pos, "rx_deg": d_ang[0], "ry_deg": d_ang[1], "rz_deg": d_ang[2]},
+        });
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&summary).map_err(err)?
+        )
+        .map_err(err)?;
+    } else {
+        let campaign = result["campaign"].as_str().unwrap_or_default();
+        let report = crate::daemon::store::Store::open(state_dir)
+            .ok()
+            .and_then(|s| std::fs::read_to_string(s.campaign_dir(campaign).join("report.txt")).ok())
+            .unwrap_or_default();
+        writeln!(out, "\n{report}").map_err(err)?;
+        writeln!(
+            out,
+            "accepted calibration {}",
+            accepted["calibration"].as_str().unwrap_or("?")
+        )
+        .map_err(err)?;
+        writeln!(
+            out,
+            "identified  (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
+            sensor.x, sensor.y, sensor.z, sensor.rx, sensor.ry, sensor.rz
+        )
+        .map_err(err)?;
+        writeln!(
+            out,
+            "ground truth (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
+            truth.x, truth.y, truth.z, truth.rx, truth.ry, truth.rz
+        )
+        .map_err(err)?;
+        writeln!(
+            out,
+            "error: position {d_pos:.4} mm, rx {:+.4} ry {:+.4} rz {:+.4} deg",
+            d_ang[0], d_ang[1], d_ang[2]
+        )
+        .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// A fresh private directory under the system temp dir.
+fn tempdir() -> Result<PathBuf, DemoError> {
+    let base = std::env::temp_dir();
+    for attempt in 0..100u32 {
+        let dir = base.join(format!("scpcal-demo-{}-{attempt}", std::process::id()));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(err(format!("cannot create {}: {e}", dir.display()))),
+        }
+    }
+    Err(err("cannot create a temporary state directory"))
+}
