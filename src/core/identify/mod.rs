@@ -58,3 +58,7 @@ impl fmt::Display for ParamId {
         }
     }
 }
+
+pub mod ml;
+pub mod observability;
+pub mod validation;

@@ -1,0 +1,312 @@
+//! How good an identification is, checked against the data themselves: the outlier test,
+//! leave-one-placement-out prediction, and the seed's Fig. 5 (distance from the base to the
+//! jig origin per sample).
+
+use super::ml::{self, MlError, MlOptions, MlSolution, SampleResidual, Unknown, ROWS_PER_SAMPLE};
+use crate::core::data::CalibrationData;
+use crate::core::pose::{Pose6, PoseParams};
+use crate::core::robot::RobotModel;
+use nalgebra::Point3;
+
+/// Settings of the outlier test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutlierOptions {
+    /// Probability that a sample which fits the noise model is flagged anyway.
+    pub false_alarm_probability: f64,
+}
+
+impl Default for OutlierOptions {
+    fn default() -> Self {
+        OutlierOptions {
+            false_alarm_probability: 1e-3,
+        }
+    }
+}
+
+/// A sample whose residuals do not fit the noise model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outlier {
+    pub sample: String,
+    pub placement: usize,
+    /// The test statistic: the sample's squared whitened residual, corrected for its leverage
+    /// and the robust scale (chi-square with 10 degrees of freedom for a good sample).
+    pub statistic: f64,
+    /// The chi-square quantile it exceeds.
+    pub threshold: f64,
+    /// RMS residual of the sample, mm.
+    pub rms_mm: f64,
+}
+
+/// The inverse of the standard normal distribution function (Acklam's rational
+/// approximation, relative error below 1.2e-9).
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383_577_518_672_69e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// The `p` quantile of the chi-square distribution with `k` degrees of freedom
+/// (Wilson-Hilferty; within 1 % of the exact value for `k >= 3` and `p` up to 0.9999).
+pub fn chi_square_quantile(k: f64, p: f64) -> f64 {
+    let z = normal_quantile(p);
+    let a = 2.0 / (9.0 * k);
+    (k * (1.0 - a + z * a.sqrt()).powi(3)).max(0.0)
+}
+
+/// The samples whose residuals do not fit: the leverage-corrected squared whitened residual,
+/// divided by a robust scale (the median statistic over the chi-square median, never below
+/// 1, so a few bad samples do not hide each other and a pessimistic noise figure flags
+/// nothing extra), above the chi-square quantile of `1 - false_alarm_probability`.
+pub fn find_outliers(residuals: &[SampleResidual], opts: &OutlierOptions) -> Vec<Outlier> {
+    let k = ROWS_PER_SAMPLE as f64;
+    let stats: Vec<f64> = residuals
+        .iter()
+        .map(|r| r.whitened_sq * k / (k - r.leverage).max(0.5))
+        .collect();
+    if stats.is_empty() {
+        return Vec::new();
+    }
+    let mut sorted = stats.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let scale = (median / chi_square_quantile(k, 0.5)).max(1.0);
+    let threshold = chi_square_quantile(k, 1.0 - opts.false_alarm_probability);
+    residuals
+        .iter()
+        .zip(&stats)
+        .filter(|(_, s)| **s / scale > threshold)
+        .map(|(r, s)| Outlier {
+            sample: r.sample.clone(),
+            placement: r.placement,
+            statistic: s / scale,
+            threshold,
+            rms_mm: r.rms_mm(),
+        })
+        .collect()
+}
+
+/// The prediction of one left-out placement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacementPrediction {
+    pub placement: String,
+    pub samples: usize,
+    /// RMS of the predicted-minus-measured coordinates, mm.
+    pub rms_mm: f64,
+    /// Largest per-sample RMS, mm.
+    pub max_sample_rms_mm: f64,
+    /// The SCP identified without this placement minus the full estimate (mm, degrees).
+    pub sensor_shift: Pose6,
+    /// Why this placement could not be predicted, if it could not.
+    pub error: Option<String>,
+}
+
+/// Leave-one-placement-out: for each placement, identify from the others, then predict its
+/// measurements. The left-out placement's jig pose is not known to the reduced model, so it is
+/// fitted alone (six numbers, every other unknown fixed at the reduced estimate) to the
+/// placement's samples; what is left over is the prediction error. Needs two placements.
+pub fn leave_one_placement_out(
+    data: &CalibrationData,
+    opts: &MlOptions,
+    full: &MlSolution,
+) -> Vec<PlacementPrediction> {
+    let with_samples: Vec<usize> = (0..data.placements.len())
+        .filter(|p| data.samples_of(*p).next().is_some())
+        .collect();
+    if with_samples.len() < 2 {
+        return Vec::new();
+    }
+    with_samples
+        .iter()
+        .map(|&p| {
+            let samples = data.samples_of(p).count();
+            let mut out = PlacementPrediction {
+                placement: data.placements[p].clone(),
+                samples,
+                rms_mm: f64::NAN,
+                max_sample_rms_mm: f64::NAN,
+                sensor_shift: Pose6::from_params(&PoseParams::default()),
+                error: None,
+            };
+            match predict_placement(data, opts, p) {
+                Ok((sensor, rms, max)) => {
+                    let d: [f64; 6] =
+                        std::array::from_fn(|i| sensor.0[i] - full.state.t_flange_sensor.0[i]);
+                    out.sensor_shift = Pose6::from_params(&PoseParams(d));
+                    out.rms_mm = rms;
+                    out.max_sample_rms_mm = max;
+                }
+                Err(e) => out.error = Some(e.to_string()),
+            }
+            out
+        })
+        .collect()
+}
+
+fn predict_placement(
+    data: &CalibrationData,
+    opts: &MlOptions,
+    p: usize,
+) -> Result<(PoseParams, f64, f64), MlError> {
+    let reduced = ml::solve(&data.without_placement(p), opts)?;
+    let mut only = data.clone();
+    only.samples.retain(|s| s.placement == p);
+    let start = ml::start_state(&only)?;
+    let mut state = reduced.state.clone();
+    state.t_base_jig_start[p] = start.t_base_jig_start[p];
+    state.jig_delta[p] = PoseParams::default();
+    let columns: Vec<Unknown> = (0..6)
+        .map(|component| Unknown::JigPose {
+            placement: p,
+            component,
+        })
+        .collect();
+    let plain = MlOptions {
+        robust: ml::RobustLoss::None,
+        ..opts.clone()
+    };
+    let state = ml::fit(&only, state, &columns, &plain)?.state;
+    let residuals = ml::sample_residuals_mm(&only, &state)?;
+    let n = residuals.len().max(1) as f64;
+    let sq: Vec<f64> = residuals
+        .iter()
+        .map(|r| r.iter().map(|v| v.norm_squared()).sum::<f64>() / ROWS_PER_SAMPLE as f64)
+        .collect();
+    let rms = (sq.iter().sum::<f64>() / n).sqrt();
+    let max = sq.iter().fold(0.0f64, |m, v| m.max(v.sqrt()));
+    Ok((reduced.state.t_flange_sensor, rms, max))
+}
+
+/// The seed's Fig. 5 for one model: the distance from the base to the jig origin for every
+/// sample, through the robot model, the SCP and the sample's five-point jig pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JigOriginSpread {
+    /// `(sample id, placement, distance in mm)`; `None` when the five points give no pose.
+    pub per_sample: Vec<(String, usize, Option<f64>)>,
+    /// Per placement: the largest deviation of the distance from its mean, mm.
+    pub max_distance_deviation_mm: Vec<f64>,
+    /// Per placement: the largest distance of the jig origin from its mean position, mm.
+    pub max_position_deviation_mm: Vec<f64>,
+}
+
+pub fn jig_origin_spread(
+    data: &CalibrationData,
+    robot: &RobotModel,
+    t_flange_sensor: &PoseParams,
+) -> JigOriginSpread {
+    let t_flange_sensor = t_flange_sensor.to_isometry();
+    let origins: Vec<Option<Point3<f64>>> = data
+        .samples
+        .iter()
+        .map(|s| {
+            let t_sensor_jig = ml::t_sensor_jig_of(&data.jig, &s.points).ok()?;
+            let t_base_flange = robot.t_base_flange(&s.joints_rad).ok()?;
+            Some(t_base_flange * t_flange_sensor * t_sensor_jig * Point3::origin())
+        })
+        .collect();
+    let per_sample = data
+        .samples
+        .iter()
+        .zip(&origins)
+        .map(|(s, o)| (s.id.clone(), s.placement, o.map(|o| o.coords.norm())))
+        .collect();
+    let mut max_distance = Vec::new();
+    let mut max_position = Vec::new();
+    for p in 0..data.placements.len() {
+        let pts: Vec<Point3<f64>> = data
+            .samples
+            .iter()
+            .zip(&origins)
+            .filter(|(s, _)| s.placement == p)
+            .filter_map(|(_, o)| *o)
+            .collect();
+        if pts.is_empty() {
+            max_distance.push(f64::NAN);
+            max_position.push(f64::NAN);
+            continue;
+        }
+        let n = pts.len() as f64;
+        let mean_d = pts.iter().map(|o| o.coords.norm()).sum::<f64>() / n;
+        let mean_p = pts
+            .iter()
+            .fold(nalgebra::Vector3::zeros(), |a, o| a + o.coords)
+            / n;
+        max_distance.push(
+            pts.iter()
+                .map(|o| (o.coords.norm() - mean_d).abs())
+                .fold(0.0, f64::max),
+        );
+        max_position.push(
+            pts.iter()
+                .map(|o| (o.coords - mean_p).norm())
+                .fold(0.0, f64::max),
+        );
+    }
+    JigOriginSpread {
+        per_sample,
+        max_distance_deviation_mm: max_distance,
+        max_position_deviation_mm: max_position,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_match_tables() {
+        assert!((normal_quantile(0.975) - 1.959964).abs() < 1e-5);
+        assert!((normal_quantile(0.001) + 3.090232).abs() < 1e-5);
+        assert!(normal_quantile(0.5).abs() < 1e-12);
+        // chi-square table values, 10 degrees of freedom
+        for (p, exact) in [(0.5, 9.342), (0.95, 18.307), (0.999, 29.588)] {
+            let q = chi_square_quantile(10.0, p);
+            assert!((q - exact).abs() / exact < 0.01, "{p}: {q} vs {exact}");
+        }
+    }
+}
