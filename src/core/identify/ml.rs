@@ -4,23 +4,25 @@
 //! Unknowns ([`Unknown`]): the six SCP numbers (`t_flange_sensor`, absolute `trans-rz-ry-rx`),
 //! the selected kinematic parameters, one jig pose per placement (a *local* perturbation
 //! `t_base_jig = t_base_jig_start · T(δ)`, δ starting at 0, so no gimbal lock), and optionally
-//! the jig's string geometry (offsets of its six drilled holes, with the gauge of `{J}` fixed,
-//! see [`HoleCoord`]).
+//! the jig's string geometry (offsets of its drilled holes, with the gauge of `{J}` fixed, see
+//! [`HoleCoord`]).
 //!
 //! Residuals: for every sample and every string, the measured `(y, z)` minus the predicted
-//! crossing of the laser sheet with that string ([`CrossingModel`]), given all unknowns and the
-//! joint readings.
+//! crossing of the laser sheet with that string (`CrossingModel`), given all unknowns and the
+//! joint readings. The Jacobian is analytic (`PoseParams::derivatives`, `FlangeKinematics`,
+//! `CrossingModel`) and checked against finite differences in the tests.
 //!
 //! Weights: each sample's ten residuals have covariance `σ_s² I + σ_q² J_q J_qᵀ`, where
 //! `J_q = ∂(y,z)/∂q` (all joints): encoder noise moves the predicted crossings through the
-//! kinematics. Each block is whitened by the inverse of its Cholesky factor. The factor is
-//! evaluated at the estimate of the previous outer pass (the start values for the first), and
-//! the outer passes repeat until the estimate no longer moves, so at the end the weights belong
-//! to the final estimate. The same outer loop carries the robust loss (iteratively reweighted
-//! least squares, one weight per sample).
+//! kinematics. Each block is whitened by the inverse of its Cholesky factor, evaluated at the
+//! *current* estimate: every accepted LM step re-linearises, whiteners included (trial steps
+//! are judged with the whiteners of the point they start from), so at convergence the weights
+//! belong to the final estimate. The robust loss (iteratively reweighted least squares, one
+//! weight per sample) runs in outer passes that repeat until the weights change by less than
+//! 1e-3 and no estimate moves by more than 1e-3 of its standard deviation.
 //!
-//! Solver: the `levenberg-marquardt` crate (MINPACK's trust-region LM) with the analytic
-//! Jacobian built from [`PoseParams::derivatives`], [`FlangeKinematics`] and [`CrossingModel`].
+//! Solver: Levenberg-Marquardt on the block-assembled normal equations ([`lm`]; why not the
+//! `levenberg-marquardt` crate is measured there).
 //!
 //! Identifiability is decided from the whitened Jacobian at the start values before the solve
 //! ([`super::observability`]); parameters the data cannot determine are held at nominal.
@@ -28,7 +30,10 @@
 //! The planner uses [`whitened_jacobian`] and [`super::observability::predicted_covariance`] to
 //! predict the uncertainty of a set of poses without measurements.
 
+mod lm;
+mod model;
 mod start;
+mod unknowns;
 
 use super::observability::{
     self, ColumnInfo, Conditioning, Correlation, HeldReason, IdentifiabilityOptions,
@@ -38,15 +43,15 @@ use super::validation::{self, Outlier, OutlierOptions};
 use super::ParamId;
 use crate::core::data::CalibrationData;
 use crate::core::jig::{FivePoints, Jig, StringId};
-use crate::core::measurement::CrossingModel;
-use crate::core::pose::{Iso3, Pose6, PoseParams};
-use crate::core::robot::{FlangeKinematics, KinematicsError, RobotModel};
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
-use nalgebra::{DMatrix, DVector, Dyn, OMatrix, SMatrix, SVector, Vector2, Vector3, U10};
-use std::cell::RefCell;
+use crate::core::pose::Iso3;
+use crate::core::robot::KinematicsError;
+use model::{check_size, eval_error, eval_sample, measured, robust_weights, Problem};
+use nalgebra::{DMatrix, Vector2};
 use std::fmt;
 
+pub use model::{whitened_jacobian, WhitenedJacobian};
 pub use start::StartPoseError;
+pub use unknowns::{Hole, HoleAxis, HoleCoord, MlState, Unknown};
 
 /// Ten measured coordinates per sample: `(y, z)` of the five strings, by [`StringId::index`].
 pub const ROWS_PER_SAMPLE: usize = 10;
@@ -110,9 +115,10 @@ pub struct MlOptions {
     pub params: Vec<ParamId>,
     /// Also estimate the jig's string geometry (ten hole coordinates).
     pub estimate_jig_geometry: bool,
-    /// LM patience: at most `max_iterations · (unknowns + 1)` evaluations per pass.
+    /// Most LM iterations per pass.
     pub max_iterations: usize,
-    /// Relative tolerance of the LM (`ftol`, `xtol`).
+    /// LM stops when a step would lower the cost by less than this (chi-square units: the
+    /// cost is the sum of squared whitened residuals).
     pub tolerance: f64,
     /// Largest number of outer passes (weights re-evaluated at the new estimate).
     pub max_passes: usize,
@@ -128,268 +134,10 @@ impl Default for MlOptions {
             params: ParamId::SENSOR_ALL.to_vec(),
             estimate_jig_geometry: false,
             max_iterations: 100,
-            tolerance: 1e-12,
+            tolerance: 1e-10,
             max_passes: 20,
             identifiability: IdentifiabilityOptions::default(),
             outliers: OutlierOptions::default(),
-        }
-    }
-}
-
-/// The six drilled holes of the jig: the ends of A, B and C (B' and C' share them).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Hole {
-    ABottom = 0,
-    ATop = 1,
-    BBottom = 2,
-    BTop = 3,
-    CBottom = 4,
-    CTop = 5,
-}
-
-impl Hole {
-    pub fn name(self) -> &'static str {
-        match self {
-            Hole::ABottom => "A_bottom",
-            Hole::ATop => "A_top",
-            Hole::BBottom => "B_bottom",
-            Hole::BTop => "B_top",
-            Hole::CBottom => "C_bottom",
-            Hole::CTop => "C_top",
-        }
-    }
-
-    /// The holes at the `from` and `to` ends of each string.
-    fn ends(id: StringId) -> (Hole, Hole) {
-        match id {
-            StringId::A => (Hole::ABottom, Hole::ATop),
-            StringId::Bp => (Hole::ATop, Hole::BBottom),
-            StringId::B => (Hole::BBottom, Hole::BTop),
-            StringId::Cp => (Hole::ABottom, Hole::CTop),
-            StringId::C => (Hole::CBottom, Hole::CTop),
-        }
-    }
-
-    fn position(self, jig: &Jig) -> Vector3<f64> {
-        let s = |id: StringId| jig.string(id);
-        match self {
-            Hole::ABottom => s(StringId::A).from_jig.coords,
-            Hole::ATop => s(StringId::A).to_jig.coords,
-            Hole::BBottom => s(StringId::B).from_jig.coords,
-            Hole::BTop => s(StringId::B).to_jig.coords,
-            Hole::CBottom => s(StringId::C).from_jig.coords,
-            Hole::CTop => s(StringId::C).to_jig.coords,
-        }
-    }
-}
-
-/// A direction in which a hole may move in `{J}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum HoleAxis {
-    X,
-    Y,
-    Z,
-    /// In the `y-z` plane, away from string A.
-    Radial,
-}
-
-/// One free coordinate of the jig geometry. The frame `{J}` is defined by the jig itself
-/// (origin at the bottom of A, `x_J` along A, B's bottom in a fixed direction from A), so six
-/// of the eighteen hole coordinates are fixed: all of A's bottom, the `y`, `z` of A's top and
-/// the tangential motion of B's bottom. Of the twelve others, sliding B's top or C's bottom
-/// along its string changes nothing (no diagonal ends there), which leaves the ten of
-/// [`HoleCoord::FREE`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct HoleCoord {
-    pub hole: Hole,
-    pub axis: HoleAxis,
-}
-
-impl HoleCoord {
-    pub const FREE: [HoleCoord; 10] = {
-        const fn c(hole: Hole, axis: HoleAxis) -> HoleCoord {
-            HoleCoord { hole, axis }
-        }
-        use HoleAxis::*;
-        [
-            c(Hole::ATop, X),
-            c(Hole::BBottom, X),
-            c(Hole::BBottom, Radial),
-            c(Hole::BTop, Y),
-            c(Hole::BTop, Z),
-            c(Hole::CBottom, Y),
-            c(Hole::CBottom, Z),
-            c(Hole::CTop, X),
-            c(Hole::CTop, Y),
-            c(Hole::CTop, Z),
-        ]
-    };
-
-    /// The unit direction of this coordinate in `{J}` (the radial one from the given jig).
-    fn direction(&self, jig: &Jig) -> Vector3<f64> {
-        match self.axis {
-            HoleAxis::X => Vector3::x(),
-            HoleAxis::Y => Vector3::y(),
-            HoleAxis::Z => Vector3::z(),
-            HoleAxis::Radial => {
-                let p = self.hole.position(jig);
-                let yz = Vector3::new(0.0, p.y, p.z);
-                if yz.norm() > 0.0 {
-                    yz.normalize()
-                } else {
-                    Vector3::z()
-                }
-            }
-        }
-    }
-}
-
-impl fmt::Display for HoleCoord {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let axis = match self.axis {
-            HoleAxis::X => "x",
-            HoleAxis::Y => "y",
-            HoleAxis::Z => "z",
-            HoleAxis::Radial => "radial",
-        };
-        write!(f, "jig.{}.{axis}", self.hole.name())
-    }
-}
-
-/// One unknown of the ML problem.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Unknown {
-    /// An SCP component or a kinematic parameter.
-    Param(ParamId),
-    /// Component (`x y z rx ry rz`) of the local perturbation of one placement's jig pose.
-    JigPose { placement: usize, component: usize },
-    /// One coordinate of the jig geometry.
-    JigHole(HoleCoord),
-}
-
-impl Unknown {
-    pub fn is_angle(&self) -> bool {
-        match self {
-            Unknown::Param(p) => p.is_angle(),
-            Unknown::JigPose { component, .. } => *component >= 3,
-            Unknown::JigHole(_) => false,
-        }
-    }
-
-    pub fn is_nuisance(&self) -> bool {
-        matches!(self, Unknown::JigPose { .. })
-    }
-
-    /// The name reports use (`sensor.rz`, `d1`, `jig[A].x`, `jig.B_top.z`).
-    pub fn name(&self, placements: &[String]) -> String {
-        match self {
-            Unknown::Param(p) => p.to_string(),
-            Unknown::JigPose {
-                placement,
-                component,
-            } => format!(
-                "jig[{}].{}",
-                placements
-                    .get(*placement)
-                    .map(String::as_str)
-                    .unwrap_or("?"),
-                Pose6::NAMES[*component]
-            ),
-            Unknown::JigHole(h) => h.to_string(),
-        }
-    }
-
-    fn column_info(&self, placements: &[String]) -> ColumnInfo {
-        ColumnInfo {
-            name: self.name(placements),
-            is_angle: self.is_angle(),
-            nuisance: self.is_nuisance(),
-        }
-    }
-}
-
-/// The value of every unknown, estimated or held.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MlState {
-    pub t_flange_sensor: PoseParams,
-    pub robot: RobotModel,
-    /// The jig as the dataset describes it; the geometry unknowns are offsets from it.
-    pub jig_given: Jig,
-    /// Offsets of the six holes from `jig_given`, `{J}`, mm, by [`Hole`] index.
-    pub hole_offsets: [Vector3<f64>; 6],
-    /// Each placement's starting jig pose in `{B}` (identity for a placement without samples).
-    pub t_base_jig_start: Vec<Iso3>,
-    /// Each placement's local perturbation from its start.
-    pub jig_delta: Vec<PoseParams>,
-}
-
-impl MlState {
-    /// A state at the given values, every jig perturbation 0.
-    pub fn new(
-        robot: RobotModel,
-        t_flange_sensor: PoseParams,
-        jig: Jig,
-        t_base_jig: Vec<Iso3>,
-    ) -> Self {
-        let n = t_base_jig.len();
-        MlState {
-            t_flange_sensor,
-            robot,
-            jig_given: jig,
-            hole_offsets: [Vector3::zeros(); 6],
-            t_base_jig_start: t_base_jig,
-            jig_delta: vec![PoseParams::default(); n],
-        }
-    }
-
-    pub fn t_base_jig(&self, placement: usize) -> Iso3 {
-        self.t_base_jig_start[placement] * self.jig_delta[placement].to_isometry()
-    }
-
-    /// The jig with the current geometry offsets applied.
-    pub fn jig(&self) -> Jig {
-        if self.hole_offsets.iter().all(|o| *o == Vector3::zeros()) {
-            return self.jig_given.clone();
-        }
-        let mut jig = self.jig_given.clone();
-        for id in StringId::ALL {
-            let (from, to) = Hole::ends(id);
-            let s = &mut jig.strings[id.index()];
-            s.from_jig += self.hole_offsets[from as usize];
-            s.to_jig += self.hole_offsets[to as usize];
-        }
-        jig
-    }
-
-    /// The current value of one unknown (mm, radians).
-    pub fn get(&self, u: &Unknown) -> f64 {
-        match u {
-            Unknown::Param(ParamId::Sensor(i)) => self.t_flange_sensor.0[*i],
-            Unknown::Param(ParamId::Kin(k)) => self.robot.param(*k),
-            Unknown::JigPose {
-                placement,
-                component,
-            } => self.jig_delta[*placement].0[*component],
-            Unknown::JigHole(h) => {
-                self.hole_offsets[h.hole as usize].dot(&h.direction(&self.jig_given))
-            }
-        }
-    }
-
-    pub fn set(&mut self, u: &Unknown, value: f64) {
-        match u {
-            Unknown::Param(ParamId::Sensor(i)) => self.t_flange_sensor.0[*i] = value,
-            Unknown::Param(ParamId::Kin(k)) => *self.robot.param_mut(*k) = value,
-            Unknown::JigPose {
-                placement,
-                component,
-            } => self.jig_delta[*placement].0[*component] = value,
-            Unknown::JigHole(h) => {
-                // The free coordinates of one hole are orthogonal, so each sets its own part.
-                let d = h.direction(&self.jig_given);
-                let o = &mut self.hole_offsets[h.hole as usize];
-                *o += d * (value - o.dot(&d));
-            }
         }
     }
 }
@@ -505,9 +253,12 @@ impl SampleResidual {
 /// How the solver went.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverReport {
+    /// Outer passes (weights re-evaluated between them).
     pub passes: usize,
+    /// LM iterations over all passes.
+    pub iterations: usize,
+    /// Cost evaluations over all passes.
     pub evaluations: usize,
-    pub termination: String,
 }
 
 /// The outcome of [`solve`].
@@ -571,226 +322,6 @@ impl MlSolution {
             .sum::<f64>()
             / n)
             .sqrt()
-    }
-}
-
-/// Predicted crossings of one sample and their derivatives.
-struct SampleEval {
-    predicted: SVector<f64, ROWS_PER_SAMPLE>,
-    /// `∂ predicted / ∂ column`, for the requested columns.
-    d_columns: Option<OMatrix<f64, U10, Dyn>>,
-    /// `∂ predicted / ∂ q_j`, every joint.
-    d_joints: Option<OMatrix<f64, U10, Dyn>>,
-}
-
-#[derive(Debug, Clone)]
-enum EvalError {
-    Kinematics(KinematicsError),
-    Parallel(StringId),
-}
-
-/// The crossings of one sample at `state`. `columns` asks for those derivatives,
-/// `joints` for the derivatives with respect to the joint readings.
-fn eval_sample(
-    state: &MlState,
-    jig: &Jig,
-    placement: usize,
-    q: &[f64],
-    columns: Option<&[Unknown]>,
-    joints: bool,
-) -> Result<SampleEval, EvalError> {
-    let need_kin = joints
-        || columns.is_some_and(|c| {
-            c.iter()
-                .any(|u| matches!(u, Unknown::Param(ParamId::Kin(_))))
-        });
-    let kin: Option<FlangeKinematics> = if need_kin {
-        Some(state.robot.kinematics(q).map_err(EvalError::Kinematics)?)
-    } else {
-        None
-    };
-    let t_base_flange = match &kin {
-        Some(k) => k.t_base_flange,
-        None => state
-            .robot
-            .t_base_flange(q)
-            .map_err(EvalError::Kinematics)?,
-    };
-    let t_base_sensor = t_base_flange * state.t_flange_sensor.to_isometry();
-    let t_base_jig = state.t_base_jig(placement);
-    let d_sensor = state.t_flange_sensor.derivatives(&t_base_flange);
-    let d_jig = state.jig_delta[placement].derivatives(&state.t_base_jig_start[placement]);
-    let r_base_jig = t_base_jig.rotation.to_rotation_matrix();
-    let mut predicted = SVector::<f64, ROWS_PER_SAMPLE>::zeros();
-    let mut d_columns = columns.map(|c| OMatrix::<f64, U10, Dyn>::zeros(c.len()));
-    let nj = state.robot.joint_count();
-    let mut d_joints = joints.then(|| OMatrix::<f64, U10, Dyn>::zeros(nj));
-    for id in StringId::ALL {
-        let cm = CrossingModel::new(jig, id, &t_base_sensor, &t_base_jig)
-            .ok_or(EvalError::Parallel(id))?;
-        let row = 2 * id.index();
-        predicted.fixed_rows_mut::<2>(row).copy_from(&cm.yz());
-        if let (Some(cols), Some(d)) = (columns, d_columns.as_mut()) {
-            let mut ends = None;
-            for (c, u) in cols.iter().enumerate() {
-                let dyz = match u {
-                    Unknown::Param(ParamId::Sensor(i)) => cm.d_yz_sensor(&d_sensor[*i]),
-                    Unknown::Param(ParamId::Kin(k)) => cm
-                        .d_yz_sensor(&kin.as_ref().map(|k2| k2.derivative(*k)).unwrap_or_default()),
-                    Unknown::JigPose {
-                        placement: p,
-                        component,
-                    } if *p == placement => cm.d_yz_jig(&d_jig[*component]),
-                    Unknown::JigPose { .. } => Vector2::zeros(),
-                    Unknown::JigHole(h) => {
-                        let (d_from, d_to) =
-                            *ends.get_or_insert_with(|| cm.d_yz_d_ends_jig(&r_base_jig));
-                        let (from, to) = Hole::ends(id);
-                        let dir = h.direction(&state.jig_given);
-                        let mut v = Vector2::zeros();
-                        if from == h.hole {
-                            v += d_from * dir;
-                        }
-                        if to == h.hole {
-                            v += d_to * dir;
-                        }
-                        v
-                    }
-                };
-                d.fixed_view_mut::<2, 1>(row, c).copy_from(&dyz);
-            }
-        }
-        if let (Some(k), Some(d)) = (&kin, d_joints.as_mut()) {
-            for j in 0..nj {
-                let dyz = cm.d_yz_sensor(&k.d_joint(j));
-                d.fixed_view_mut::<2, 1>(row, j).copy_from(&dyz);
-            }
-        }
-    }
-    Ok(SampleEval {
-        predicted,
-        d_columns,
-        d_joints,
-    })
-}
-
-fn measured(points: &FivePoints) -> SVector<f64, ROWS_PER_SAMPLE> {
-    SVector::from_fn(|r, _| points[r / 2][r % 2])
-}
-
-/// Inverse Cholesky factor of one sample's covariance `σ_s² I + σ_q² J_q J_qᵀ`.
-fn whitener(d_joints: &OMatrix<f64, U10, Dyn>, noise: &NoiseModel) -> Whitener {
-    let s2 = noise.sensor_sigma_mm.powi(2);
-    let q2 = noise.joint_sigma_rad.powi(2);
-    let cov = SMatrix::<f64, 10, 10>::identity() * s2 + d_joints * d_joints.transpose() * q2;
-    match cov.cholesky() {
-        Some(c) => {
-            let l = c.l();
-            l.solve_lower_triangular(&SMatrix::<f64, 10, 10>::identity())
-                .unwrap_or_else(|| SMatrix::identity() / noise.sensor_sigma_mm)
-        }
-        // Positive definite by construction (s2 > 0); keep a defined value anyway.
-        None => SMatrix::identity() / noise.sensor_sigma_mm,
-    }
-}
-
-/// The inverse Cholesky factor of one sample's covariance (rows: whitened coordinates).
-type Whitener = SMatrix<f64, ROWS_PER_SAMPLE, ROWS_PER_SAMPLE>;
-
-/// What one LM pass sees: the data, which unknowns move, and the weights of this pass.
-struct Problem<'a> {
-    data: &'a CalibrationData,
-    columns: &'a [Unknown],
-    whiteners: &'a [Whitener],
-    sqrt_weights: &'a [f64],
-}
-
-impl Problem<'_> {
-    fn rows(&self) -> usize {
-        self.data.samples.len() * ROWS_PER_SAMPLE
-    }
-
-    /// Whitened, weighted residuals and (optionally) their Jacobian.
-    fn evaluate(
-        &self,
-        state: &MlState,
-        jacobian: bool,
-    ) -> Result<(DVector<f64>, Option<DMatrix<f64>>), MlError> {
-        let jig = state.jig();
-        let mut r = DVector::zeros(self.rows());
-        let mut jac = jacobian.then(|| DMatrix::zeros(self.rows(), self.columns.len()));
-        for (i, s) in self.data.samples.iter().enumerate() {
-            let cols = jacobian.then_some(self.columns);
-            let e = eval_sample(state, &jig, s.placement, &s.joints_rad, cols, false)
-                .map_err(|e| eval_error(&s.id, e))?;
-            let w = self.whiteners[i] * self.sqrt_weights[i];
-            let row = i * ROWS_PER_SAMPLE;
-            r.rows_mut(row, ROWS_PER_SAMPLE)
-                .copy_from(&(w * (measured(&s.points) - e.predicted)));
-            if let (Some(jac), Some(d)) = (jac.as_mut(), e.d_columns) {
-                jac.rows_mut(row, ROWS_PER_SAMPLE).copy_from(&(-(w * d)));
-            }
-        }
-        Ok((r, jac))
-    }
-}
-
-fn eval_error(sample: &str, e: EvalError) -> MlError {
-    match e {
-        EvalError::Kinematics(source) => MlError::Kinematics {
-            sample: sample.to_string(),
-            source,
-        },
-        EvalError::Parallel(string) => MlError::Parallel {
-            sample: sample.to_string(),
-            string,
-        },
-    }
-}
-
-/// The adapter to the LM crate. A failed evaluation is kept to be reported by name.
-struct LmProblem<'a> {
-    problem: &'a Problem<'a>,
-    state: MlState,
-    error: RefCell<Option<MlError>>,
-}
-
-impl LeastSquaresProblem<f64, Dyn, Dyn> for LmProblem<'_> {
-    type ResidualStorage = nalgebra::VecStorage<f64, Dyn, nalgebra::U1>;
-    type JacobianStorage = nalgebra::VecStorage<f64, Dyn, Dyn>;
-    type ParameterStorage = nalgebra::VecStorage<f64, Dyn, nalgebra::U1>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        for (u, v) in self.problem.columns.iter().zip(x.iter()) {
-            self.state.set(u, *v);
-        }
-    }
-
-    fn params(&self) -> DVector<f64> {
-        DVector::from_iterator(
-            self.problem.columns.len(),
-            self.problem.columns.iter().map(|u| self.state.get(u)),
-        )
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        match self.problem.evaluate(&self.state, false) {
-            Ok((r, _)) => Some(r),
-            Err(e) => {
-                *self.error.borrow_mut() = Some(e);
-                None
-            }
-        }
-    }
-
-    fn jacobian(&self) -> Option<DMatrix<f64>> {
-        match self.problem.evaluate(&self.state, true) {
-            Ok((_, j)) => j,
-            Err(e) => {
-                *self.error.borrow_mut() = Some(e);
-                None
-            }
-        }
     }
 }
 
@@ -924,194 +455,74 @@ fn candidates(data: &CalibrationData, opts: &MlOptions) -> Vec<Unknown> {
     out
 }
 
-/// Whitened rows for a set of joint configurations, without measurements.
-#[derive(Debug, Clone)]
-pub struct WhitenedJacobian {
-    /// `ROWS_PER_SAMPLE` rows per configuration, one column per unknown.
-    pub matrix: DMatrix<f64>,
-    pub unknowns: Vec<Unknown>,
-    pub columns: Vec<ColumnInfo>,
-}
-
-/// The whitened Jacobian of the ML model for configurations `(placement, joint readings)`
-/// at `state` (the jig perturbation of each placement is the local one at its current value),
-/// with respect to `unknowns`, weighted by `noise`. This is what the pose planner needs: feed
-/// it to [`observability::predicted_covariance`] to predict the std of the SCP.
-pub fn whitened_jacobian(
-    state: &MlState,
-    configs: &[(usize, Vec<f64>)],
-    unknowns: &[Unknown],
-    noise: &NoiseModel,
-    placements: &[String],
-) -> Result<WhitenedJacobian, MlError> {
-    let rows = configs
-        .len()
-        .checked_mul(ROWS_PER_SAMPLE)
-        .ok_or(MlError::TooManySamples)?;
-    check_size(rows, unknowns.len())?;
-    let jig = state.jig();
-    let mut matrix = DMatrix::zeros(rows, unknowns.len());
-    for (i, (placement, q)) in configs.iter().enumerate() {
-        let name = || format!("configuration {}", i + 1);
-        if *placement >= state.t_base_jig_start.len() {
-            return Err(MlError::BadPlacement {
-                sample: name(),
-                placement: *placement,
-            });
-        }
-        let e = eval_sample(state, &jig, *placement, q, Some(unknowns), true)
-            .map_err(|e| eval_error(&name(), e))?;
-        let (Some(d), Some(dq)) = (e.d_columns, e.d_joints) else {
-            unreachable!("both derivatives were requested");
-        };
-        let w = whitener(&dq, noise);
-        matrix
-            .rows_mut(i * ROWS_PER_SAMPLE, ROWS_PER_SAMPLE)
-            .copy_from(&(w * d));
-    }
-    Ok(WhitenedJacobian {
-        matrix,
-        unknowns: unknowns.to_vec(),
-        columns: unknowns.iter().map(|u| u.column_info(placements)).collect(),
-    })
-}
-
-fn check_size(rows: usize, columns: usize) -> Result<(), MlError> {
-    if columns > MAX_UNKNOWNS || rows.saturating_mul(columns) > MAX_JACOBIAN_ENTRIES {
-        return Err(MlError::TooLarge { rows, columns });
-    }
-    Ok(())
-}
-
-/// Per-sample whiteners and whitened (unweighted) residuals at `state`.
-fn whiteners_at(
-    data: &CalibrationData,
-    state: &MlState,
-    noise: &NoiseModel,
-) -> Result<(Vec<Whitener>, Vec<SVector<f64, 10>>), MlError> {
-    let jig = state.jig();
-    let mut ws = Vec::with_capacity(data.samples.len());
-    let mut rs = Vec::with_capacity(data.samples.len());
-    for s in &data.samples {
-        let e = eval_sample(state, &jig, s.placement, &s.joints_rad, None, true)
-            .map_err(|e| eval_error(&s.id, e))?;
-        let dq = e
-            .d_joints
-            .unwrap_or_else(|| OMatrix::<f64, U10, Dyn>::zeros(0));
-        let w = whitener(&dq, noise);
-        rs.push(w * (measured(&s.points) - e.predicted));
-        ws.push(w);
-    }
-    Ok((ws, rs))
-}
-
-fn robust_weights(loss: &RobustLoss, whitened: &[SVector<f64, 10>]) -> Vec<f64> {
-    whitened
-        .iter()
-        .map(|r| loss.weight((r.norm_squared() / ROWS_PER_SAMPLE as f64).sqrt()))
-        .collect()
-}
-
-/// Largest change between two states over `columns`, 1 mm ~ 1 mrad.
-fn change(a: &MlState, b: &MlState, columns: &[Unknown]) -> f64 {
-    columns
-        .iter()
-        .map(|u| {
-            let d = (a.get(u) - b.get(u)).abs();
-            if u.is_angle() {
-                d * 1e3
-            } else {
-                d
-            }
-        })
-        .fold(0.0, f64::max)
-}
-
-/// The outcome of [`fit`]: the estimate with the whiteners and weights that belong to it.
+/// The outcome of [`fit`]: the estimate with the robust weights it is optimal for.
 pub(crate) struct Fit {
     pub state: MlState,
-    pub whiteners: Vec<Whitener>,
     pub weights: Vec<f64>,
     pub report: SolverReport,
 }
 
-/// Runs the outer passes of LM from `state` over `columns`.
+/// The largest change between two states over `columns`, in units of each column's standard
+/// deviation (from `JᵀJ` of the configured noise).
+fn change_in_std(a: &MlState, b: &MlState, columns: &[Unknown], normal: &DMatrix<f64>) -> f64 {
+    let Some(cov) = observability::covariance_from_normal(normal, 1.0) else {
+        return f64::INFINITY;
+    };
+    columns
+        .iter()
+        .enumerate()
+        .map(|(i, u)| (a.get(u) - b.get(u)).abs() / cov[(i, i)].sqrt())
+        .fold(0.0, f64::max)
+}
+
+/// Runs the outer passes (weights re-evaluated at the new estimate) of LM from `state` over
+/// `columns`.
 pub(crate) fn fit(
     data: &CalibrationData,
     mut state: MlState,
     columns: &[Unknown],
     opts: &MlOptions,
 ) -> Result<Fit, MlError> {
-    let (mut whiteners, whitened) = whiteners_at(data, &state, &opts.noise)?;
-    let mut weights = robust_weights(&opts.robust, &whitened);
-    let mut evaluations = 0;
-    let mut termination = String::from("nothing to estimate");
-    let mut passes = 0;
-    if columns.is_empty() {
-        return Ok(Fit {
-            state,
-            whiteners,
-            weights,
-            report: SolverReport {
-                passes,
-                evaluations,
-                termination,
-            },
-        });
-    }
-    let lm = LevenbergMarquardt::new()
-        .with_ftol(opts.tolerance)
-        .with_xtol(opts.tolerance)
-        .with_gtol(opts.tolerance)
-        .with_patience(opts.max_iterations.max(1));
-    for pass in 0..opts.max_passes.max(1) {
-        passes = pass + 1;
+    let mut weights: Vec<f64> = vec![1.0; data.samples.len()];
+    let mut report = SolverReport {
+        passes: 0,
+        iterations: 0,
+        evaluations: 0,
+    };
+    let settings = lm::LmSettings {
+        max_iterations: opts.max_iterations.max(1),
+        tolerance: opts.tolerance,
+    };
+    while report.passes < opts.max_passes.max(1) {
+        report.passes += 1;
         let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
-        let problem = Problem {
-            data,
-            columns,
-            whiteners: &whiteners,
-            sqrt_weights: &sqrt_weights,
-        };
+        let problem = Problem::new(data, columns, opts.noise, &sqrt_weights);
         let before = state.clone();
-        let (done, report) = lm.minimize(LmProblem {
-            problem: &problem,
-            state,
-            error: RefCell::new(None),
-        });
-        evaluations += report.number_of_evaluations;
-        if let Some(e) = done.error.into_inner() {
-            return Err(e);
+        let out = lm::minimize(&problem, state, &settings)?;
+        report.iterations += out.iterations;
+        report.evaluations += out.evaluations;
+        state = out.state;
+        if opts.robust == RobustLoss::None {
+            break;
         }
-        match &report.termination {
-            t if t.was_successful() => {}
-            TerminationReason::NoImprovementPossible(_) => {}
-            t => return Err(MlError::NotConverged(format!("{t:?}"))),
-        }
-        termination = format!("{:?}", report.termination);
-        state = done.state;
-        let (w, whitened) = whiteners_at(data, &state, &opts.noise)?;
-        whiteners = w;
-        let new_weights = robust_weights(&opts.robust, &whitened);
+        let new_weights = robust_weights(&opts.robust, &out.linearization.whitened);
         let weight_change = new_weights
             .iter()
             .zip(&weights)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        weights = new_weights;
-        if change(&before, &state, columns) < 1e-7 && weight_change < 1e-6 {
+        if report.passes > 1
+            && weight_change < 1e-3
+            && change_in_std(&before, &state, columns, &out.normal) < 1e-3
+        {
             break;
         }
+        weights = new_weights;
     }
     Ok(Fit {
         state,
-        whiteners,
         weights,
-        report: SolverReport {
-            passes,
-            evaluations,
-            termination,
-        },
+        report,
     })
 }
 
@@ -1148,19 +559,12 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
         .collect();
 
     // Identifiability at the start values, configured noise, no robust weights.
-    let (whiteners0, _) = whiteners_at(data, &start, &opts.noise)?;
     let ones = vec![1.0; data.samples.len()];
-    let j0 = Problem {
-        data,
-        columns: &candidates,
-        whiteners: &whiteners0,
-        sqrt_weights: &ones,
-    }
-    .evaluate(&start, true)?
-    .1
-    .unwrap_or_else(|| DMatrix::zeros(rows, 0));
-    let conditioning_before = observability::conditioning(&j0);
-    let selection = observability::select_identifiable(&j0, &infos, &opts.identifiability)?;
+    let problem0 = Problem::new(data, &candidates, opts.noise, &ones);
+    let j0 = problem0.dense_jacobian(&problem0.linearize(&start)?.blocks);
+    let r0 = observability::triangular_factor(&j0);
+    let conditioning_before = observability::conditioning_from_r(&r0, rows);
+    let selection = observability::select_identifiable_from_r(&r0, &infos, &opts.identifiability)?;
     let columns: Vec<Unknown> = selection.estimated.iter().map(|&k| candidates[k]).collect();
     let mut held: Vec<HeldParam> = Vec::new();
     for i in 0..6 {
@@ -1183,32 +587,26 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
 
     let Fit {
         state,
-        whiteners,
         weights,
         report: solver,
     } = fit(data, start.clone(), &columns, opts)?;
 
-    // Uncertainty at the solution.
+    // Uncertainty at the solution, with the weights that belong to it.
     let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
-    let problem = Problem {
-        data,
-        columns: &columns,
-        whiteners: &whiteners,
-        sqrt_weights: &sqrt_weights,
-    };
-    let (r, j) = problem.evaluate(&state, true)?;
-    let j = j.unwrap_or_else(|| DMatrix::zeros(rows, 0));
-    let conditioning_after = observability::conditioning(&j);
+    let problem = Problem::new(data, &columns, opts.noise, &sqrt_weights);
+    let lin = problem.linearize(&state)?;
+    let (normal, _, cost) = problem.normal_equations(&lin.blocks);
+    let conditioning_after = observability::conditioning_from_normal(&normal, rows);
     let degrees_of_freedom = rows.saturating_sub(columns.len());
     let variance_factor = if degrees_of_freedom > 0 {
-        r.norm_squared() / degrees_of_freedom as f64
+        cost / degrees_of_freedom as f64
     } else {
         f64::NAN
     };
     let unscaled = if columns.is_empty() {
         DMatrix::zeros(0, 0)
     } else {
-        observability::covariance(&j, 1.0).ok_or(MlError::SingularCovariance)?
+        observability::covariance_from_normal(&normal, 1.0).ok_or(MlError::SingularCovariance)?
     };
     let covariance = &unscaled
         * if variance_factor.is_finite() {
@@ -1237,23 +635,21 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
     );
 
     // Per-sample residuals, whitened norms and leverages.
-    let jig = state.jig();
-    let mut residuals = Vec::with_capacity(data.samples.len());
-    for (i, s) in data.samples.iter().enumerate() {
-        let e = eval_sample(&state, &jig, s.placement, &s.joints_rad, None, false)
-            .map_err(|e| eval_error(&s.id, e))?;
-        let raw = measured(&s.points) - e.predicted;
-        let block = j.rows(i * ROWS_PER_SAMPLE, ROWS_PER_SAMPLE);
-        let leverage = (block * &unscaled * block.transpose()).trace();
-        residuals.push(SampleResidual {
+    let leverages = problem.leverages(&lin.blocks, &unscaled);
+    let raw = sample_residuals_mm(data, &state)?;
+    let residuals: Vec<SampleResidual> = data
+        .samples
+        .iter()
+        .enumerate()
+        .map(|(i, s)| SampleResidual {
             sample: s.id.clone(),
             placement: s.placement,
-            per_string_mm: std::array::from_fn(|k| Vector2::new(raw[2 * k], raw[2 * k + 1])),
-            whitened_sq: (whiteners[i] * raw).norm_squared(),
+            per_string_mm: raw[i],
+            whitened_sq: lin.whitened[i].norm_squared(),
             weight: weights[i],
-            leverage,
-        });
-    }
+            leverage: leverages[i],
+        })
+        .collect();
     let outliers = validation::find_outliers(&residuals, &opts.outliers);
 
     Ok(MlSolution {

@@ -192,8 +192,51 @@ fn unit_columns(r: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
 
 /// Conditioning figures of `j` (rows whitened) after scaling its columns to unit norm.
 pub fn conditioning(j: &DMatrix<f64>) -> Conditioning {
-    let rows = j.nrows();
-    if j.ncols() == 0 || rows == 0 {
+    conditioning_from_r(&triangular_factor(j), j.nrows())
+}
+
+/// The same from the triangular factor of a `rows`-row Jacobian.
+pub fn conditioning_from_r(r: &DMatrix<f64>, rows: usize) -> Conditioning {
+    if r.ncols() == 0 || r.nrows() == 0 {
+        return conditioning_of(Vec::new(), r.ncols(), rows);
+    }
+    let (scaled, _) = unit_columns(r);
+    conditioning_of(
+        scaled.singular_values().iter().copied().collect(),
+        r.ncols(),
+        rows,
+    )
+}
+
+/// The same from the normal matrix `JᵀJ` (singular values as square roots of its
+/// eigenvalues: accurate to about `1e-8` of the largest, enough for a problem that has passed
+/// the identifiability test).
+pub fn conditioning_from_normal(n: &DMatrix<f64>, rows: usize) -> Conditioning {
+    let k = n.ncols();
+    if k == 0 {
+        return conditioning_of(Vec::new(), 0, rows);
+    }
+    let d: Vec<f64> = (0..k)
+        .map(|i| {
+            let v = n[(i, i)];
+            if v > 0.0 {
+                1.0 / v.sqrt()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(k, k, |a, b| n[(a, b)] * d[a] * d[b]);
+    let s = scaled
+        .symmetric_eigenvalues()
+        .iter()
+        .map(|l| l.max(0.0).sqrt())
+        .collect();
+    conditioning_of(s, k, rows)
+}
+
+fn conditioning_of(mut s: Vec<f64>, columns: usize, rows: usize) -> Conditioning {
+    if columns == 0 || rows == 0 {
         return Conditioning {
             singular_values: Vec::new(),
             condition_number: f64::INFINITY,
@@ -201,10 +244,8 @@ pub fn conditioning(j: &DMatrix<f64>) -> Conditioning {
             rows,
         };
     }
-    let (scaled, _) = unit_columns(&triangular_factor(j));
-    let mut s: Vec<f64> = scaled.singular_values().iter().copied().collect();
     // Fewer rows than columns: the missing singular values are zero.
-    s.resize(j.ncols(), 0.0);
+    s.resize(columns, 0.0);
     s.sort_by(|a, b| b.total_cmp(a));
     let smallest = s.last().copied().unwrap_or(0.0);
     let condition_number = if smallest > 0.0 {
@@ -223,6 +264,24 @@ pub fn conditioning(j: &DMatrix<f64>) -> Conditioning {
         observability_index,
         rows,
     }
+}
+
+/// Covariance `s² (JᵀJ)⁻¹` from the normal matrix, by a Cholesky factorisation of its
+/// diagonally scaled form; `None` when it is not positive definite.
+pub fn covariance_from_normal(n: &DMatrix<f64>, variance_factor: f64) -> Option<DMatrix<f64>> {
+    let k = n.ncols();
+    let mut d = Vec::with_capacity(k);
+    for i in 0..k {
+        let v = n[(i, i)];
+        if !(v > 0.0 && v.is_finite()) {
+            return None;
+        }
+        d.push(1.0 / v.sqrt());
+    }
+    let scaled = DMatrix::from_fn(k, k, |a, b| n[(a, b)] * d[a] * d[b]);
+    let inv = scaled.cholesky()?.inverse();
+    let cov = DMatrix::from_fn(k, k, |a, b| inv[(a, b)] * d[a] * d[b] * variance_factor);
+    cov.iter().all(|v| v.is_finite()).then_some(cov)
 }
 
 /// Covariance `s² (JᵀJ)⁻¹` of the parameters of `j`, or `None` when `JᵀJ` is singular.
@@ -309,17 +368,28 @@ pub fn select_identifiable(
     columns: &[ColumnInfo],
     opts: &IdentifiabilityOptions,
 ) -> Result<Selection, ObservabilityError> {
-    if j.ncols() != columns.len() {
-        return Err(ObservabilityError::ColumnCount {
-            columns: j.ncols(),
-            names: columns.len(),
-        });
-    }
     if j.iter().any(|v| !v.is_finite()) {
         return Err(ObservabilityError::NotFinite);
     }
-    let r = triangular_factor(j);
-    let (unit, norms) = unit_columns(&r);
+    select_identifiable_from_r(&triangular_factor(j), columns, opts)
+}
+
+/// The same from the triangular factor `R` of the Jacobian.
+pub fn select_identifiable_from_r(
+    r: &DMatrix<f64>,
+    columns: &[ColumnInfo],
+    opts: &IdentifiabilityOptions,
+) -> Result<Selection, ObservabilityError> {
+    if r.ncols() != columns.len() {
+        return Err(ObservabilityError::ColumnCount {
+            columns: r.ncols(),
+            names: columns.len(),
+        });
+    }
+    if r.iter().any(|v| !v.is_finite()) {
+        return Err(ObservabilityError::NotFinite);
+    }
+    let (unit, norms) = unit_columns(r);
     let max_norm = norms.iter().fold(0.0f64, |m, v| m.max(*v));
     let mut basis: Vec<DVector<f64>> = Vec::new();
     let mut accepted: Vec<usize> = Vec::new();
@@ -353,7 +423,7 @@ pub fn select_identifiable(
             Some(reason) => held.push((k, reason)),
         }
     }
-    hold_weak(&r, columns, opts, &mut accepted, &mut held);
+    hold_weak(r, columns, opts, &mut accepted, &mut held);
     held.sort_by_key(|(k, _)| *k);
     Ok(Selection {
         estimated: accepted,

@@ -1,7 +1,10 @@
+use super::model::eval_sample;
 use super::*;
 use crate::core::identify::observability::predicted_covariance;
+use crate::core::pose::PoseParams;
 use crate::core::robot::{KinParam, KinParamKind};
 use crate::core::sim::{SimCell, SimConfig};
+use nalgebra::Vector3;
 
 fn kin(name: &str) -> ParamId {
     ParamId::Kin(KinParam::parse(name, 6).unwrap())
