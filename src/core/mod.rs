@@ -10,6 +10,8 @@ pub mod fov;
 pub mod identify;
 pub mod jig;
 pub mod measurement;
+pub mod plan;
 pub mod pose;
+pub mod profile;
 pub mod robot;
 pub mod sim;
