@@ -1,12 +1,9 @@
-//! How good an identification is, checked against the data themselves: the outlier test,
-//! leave-one-placement-out prediction, and the seed's Fig. 5 (distance from the base to the
-//! jig origin per sample).
+//! How good an identification is, checked against the data themselves: the outlier test and
+//! leave-one-placement-out prediction. (The seed's Fig. 5 is `identify::evaluation`.)
 
 use super::ml::{self, MlError, MlOptions, MlSolution, SampleResidual, Unknown, ROWS_PER_SAMPLE};
 use crate::core::data::CalibrationData;
 use crate::core::pose::{Pose6, PoseParams};
-use crate::core::robot::RobotModel;
-use nalgebra::Point3;
 
 /// Settings of the outlier test.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -220,78 +217,6 @@ fn predict_placement(
     let rms = (sq.iter().sum::<f64>() / n).sqrt();
     let max = sq.iter().fold(0.0f64, |m, v| m.max(v.sqrt()));
     Ok((reduced.state.t_flange_sensor, rms, max))
-}
-
-/// The seed's Fig. 5 for one model: the distance from the base to the jig origin for every
-/// sample, through the robot model, the SCP and the sample's five-point jig pose.
-#[derive(Debug, Clone, PartialEq)]
-pub struct JigOriginSpread {
-    /// `(sample id, placement, distance in mm)`; `None` when the five points give no pose.
-    pub per_sample: Vec<(String, usize, Option<f64>)>,
-    /// Per placement: the largest deviation of the distance from its mean, mm.
-    pub max_distance_deviation_mm: Vec<f64>,
-    /// Per placement: the largest distance of the jig origin from its mean position, mm.
-    pub max_position_deviation_mm: Vec<f64>,
-}
-
-pub fn jig_origin_spread(
-    data: &CalibrationData,
-    robot: &RobotModel,
-    t_flange_sensor: &PoseParams,
-) -> JigOriginSpread {
-    let t_flange_sensor = t_flange_sensor.to_isometry();
-    let origins: Vec<Option<Point3<f64>>> = data
-        .samples
-        .iter()
-        .map(|s| {
-            let t_sensor_jig = ml::t_sensor_jig_of(&data.jig, &s.points).ok()?;
-            let t_base_flange = robot.t_base_flange(&s.joints_rad).ok()?;
-            Some(t_base_flange * t_flange_sensor * t_sensor_jig * Point3::origin())
-        })
-        .collect();
-    let per_sample = data
-        .samples
-        .iter()
-        .zip(&origins)
-        .map(|(s, o)| (s.id.clone(), s.placement, o.map(|o| o.coords.norm())))
-        .collect();
-    let mut max_distance = Vec::new();
-    let mut max_position = Vec::new();
-    for p in 0..data.placements.len() {
-        let pts: Vec<Point3<f64>> = data
-            .samples
-            .iter()
-            .zip(&origins)
-            .filter(|(s, _)| s.placement == p)
-            .filter_map(|(_, o)| *o)
-            .collect();
-        if pts.is_empty() {
-            max_distance.push(f64::NAN);
-            max_position.push(f64::NAN);
-            continue;
-        }
-        let n = pts.len() as f64;
-        let mean_d = pts.iter().map(|o| o.coords.norm()).sum::<f64>() / n;
-        let mean_p = pts
-            .iter()
-            .fold(nalgebra::Vector3::zeros(), |a, o| a + o.coords)
-            / n;
-        max_distance.push(
-            pts.iter()
-                .map(|o| (o.coords.norm() - mean_d).abs())
-                .fold(0.0, f64::max),
-        );
-        max_position.push(
-            pts.iter()
-                .map(|o| (o.coords - mean_p).norm())
-                .fold(0.0, f64::max),
-        );
-    }
-    JigOriginSpread {
-        per_sample,
-        max_distance_deviation_mm: max_distance,
-        max_position_deviation_mm: max_position,
-    }
 }
 
 #[cfg(test)]
