@@ -27,3 +27,4 @@ pub mod daemon;
 pub mod devices;
 pub mod format;
 pub mod mock;
+pub mod report;
