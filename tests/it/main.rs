@@ -4,3 +4,4 @@ mod ml_coverage;
 mod ml_validation;
 mod robot_link;
 mod sensor_link;
+mod solve_cli;
