@@ -32,7 +32,6 @@
 
 mod lm;
 mod model;
-mod start;
 mod unknowns;
 
 use super::observability::{
@@ -42,6 +41,9 @@ use super::observability::{
 use super::validation::{self, Outlier, OutlierOptions};
 use super::ParamId;
 use crate::core::data::CalibrationData;
+use crate::core::five_point::{
+    jig_pose_from_five_points, FivePointError, FivePointTolerances, Labelling,
+};
 use crate::core::jig::{FivePoints, Jig, StringId};
 use crate::core::pose::Iso3;
 use crate::core::robot::KinematicsError;
@@ -50,7 +52,6 @@ use nalgebra::{DMatrix, Vector2};
 use std::fmt;
 
 pub use model::{whitened_jacobian, WhitenedJacobian};
-pub use start::StartPoseError;
 pub use unknowns::{Hole, HoleAxis, HoleCoord, MlState, Unknown};
 
 /// Ten measured coordinates per sample: `(y, z)` of the five strings, by [`StringId::index`].
@@ -163,7 +164,7 @@ pub enum MlError {
     #[error("placement {placement}: no sample gives a jig pose to start from ({source})")]
     NoStart {
         placement: String,
-        source: StartPoseError,
+        source: FivePointError,
     },
     #[error("noise figures must be finite, the sensor's positive and the joints' non-negative")]
     BadNoise,
@@ -374,12 +375,16 @@ fn validate(data: &CalibrationData, opts: &MlOptions) -> Result<(), MlError> {
     Ok(())
 }
 
-/// `t_sensor_jig` of one sample from its five points.
-///
-/// The one place the estimator turns five points into a pose (see [`start`]): to be switched
-/// to `core::five_point::jig_pose_from_five_points` when it lands.
-pub(crate) fn t_sensor_jig_of(jig: &Jig, points: &FivePoints) -> Result<Iso3, StartPoseError> {
-    start::t_sensor_jig_from_five_points(jig, points)
+/// `t_sensor_jig` of one sample from its five points (`core::five_point`, known labelling,
+/// default tolerances).
+pub(crate) fn t_sensor_jig_of(jig: &Jig, points: &FivePoints) -> Result<Iso3, FivePointError> {
+    jig_pose_from_five_points(
+        jig,
+        points,
+        Labelling::Known,
+        &FivePointTolerances::default(),
+    )
+    .map(|e| e.t_sensor_jig)
 }
 
 /// The start values: nominal robot and SCP; each placement's jig pose from the five-point pose
