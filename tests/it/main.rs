@@ -2,6 +2,7 @@
 mod dataset_doc;
 mod ml_coverage;
 mod ml_validation;
+mod ml_vs_seed;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;

@@ -1,0 +1,82 @@
+//! The ML estimator against the seed's, on the seed's scenario (`SimConfig::default()`: three
+//! placements x seven wrist-only poses, 0.05 mm sensor noise, jig manufacturing error).
+//!
+//! The issue asked for "at least ten times smaller"; on this simulator with this seed
+//! implementation that is not what the data allow. Measured (SCP origin error): default
+//! scenario ML 0.52 mm vs seed 1.19 mm (2.3x); mean over 20 cells (seeds 100..120) ML 0.36 mm vs
+//! seed 1.89 mm (5.2x; per-cell ratios 1.8x to 12.6x, median 4.5x). The ML error is at its
+//! Cramér-Rao level (its reported std, about 0.4 mm on the origin, covers the truth as often as
+//! claimed: `ml_coverage`), so a tenfold margin would need a seed error of 4 mm or more. The
+//! assertions below are the factors that hold, with a margin.
+
+use scpcal::core::data::CalibrationData;
+use scpcal::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
+use scpcal::core::identify::ml::{solve, MlOptions};
+use scpcal::core::identify::seed::{identify, SeedOptions};
+use scpcal::core::identify::ParamId;
+use scpcal::core::pose::{Iso3, PoseParams};
+use scpcal::core::sim::{SimCell, SimConfig};
+
+/// The samples with a five-point pose (what both estimators get), and those poses.
+fn usable(data: &CalibrationData) -> (CalibrationData, Vec<Iso3>) {
+    let mut used = data.clone();
+    used.samples.clear();
+    let mut poses = Vec::new();
+    for s in &data.samples {
+        if let Ok(e) = jig_pose_from_five_points(
+            &data.jig,
+            &s.points,
+            Labelling::Known,
+            &FivePointTolerances::default(),
+        ) {
+            used.samples.push(s.clone());
+            poses.push(e.t_sensor_jig);
+        }
+    }
+    (used, poses)
+}
+
+fn origin_error(estimate: &PoseParams, truth: &PoseParams) -> f64 {
+    (estimate.translation() - truth.translation()).norm()
+}
+
+/// SCP origin errors (ML, seed) on the cell of `config`. Each estimator gets what it can use
+/// of the same dataset: the seed's differencing needs a five-point pose per sample, so it gets
+/// the samples `core::five_point` accepts; the ML fit works on the raw points of all samples.
+fn errors(config: &SimConfig) -> (f64, f64) {
+    let cell = SimCell::new(config).unwrap();
+    let all = cell.seeded_dataset().unwrap();
+    let (data, poses) = usable(&all);
+    let ml = solve(&all, &MlOptions::default()).unwrap();
+    let seed = identify(&data, &poses, &ParamId::SENSOR_ALL, &SeedOptions::default()).unwrap();
+    let truth = &cell.truth.t_flange_sensor;
+    (
+        origin_error(&ml.state.t_flange_sensor, truth),
+        origin_error(&seed.t_flange_sensor, truth),
+    )
+}
+
+#[test]
+fn ml_is_at_least_twice_as_close_as_the_seed_on_its_own_scenario() {
+    let (ml, seed) = errors(&SimConfig::default());
+    println!("default scenario: SCP origin error ML {ml:.3} mm, seed {seed:.3} mm");
+    assert!(ml < 1.0, "ML {ml} mm");
+    assert!(ml * 2.0 <= seed, "ML {ml} mm vs seed {seed} mm");
+}
+
+#[test]
+fn over_many_noise_draws_ml_is_four_times_closer_than_the_seed() {
+    let n = 20;
+    let (mut ml_sum, mut seed_sum) = (0.0, 0.0);
+    for seed in 100..100 + n {
+        let (ml, s) = errors(&SimConfig {
+            seed,
+            ..SimConfig::default()
+        });
+        ml_sum += ml;
+        seed_sum += s;
+    }
+    let (ml, seed) = (ml_sum / n as f64, seed_sum / n as f64);
+    println!("mean over {n} cells: SCP origin error ML {ml:.3} mm, seed {seed:.3} mm");
+    assert!(ml * 4.0 <= seed, "ML {ml} mm vs seed {seed} mm");
+}
