@@ -6,6 +6,7 @@
 //! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
 
 mod jig_pose;
+pub mod ml_solve;
 pub mod report;
 pub mod simulate;
 pub mod solve;

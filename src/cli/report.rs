@@ -18,6 +18,8 @@ use std::fmt::{self, Write as _};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// Maximum likelihood in the sensor's own measurements (the default).
+    Ml,
     /// The seed paper's jig-origin differencing (Section 2).
     Seed,
 }
@@ -25,6 +27,7 @@ pub enum Method {
 impl Method {
     pub fn name(self) -> &'static str {
         match self {
+            Method::Ml => "ml",
             Method::Seed => "seed",
         }
     }
@@ -53,6 +56,10 @@ pub struct SolveReport {
     pub evaluation: BeforeAfter,
     /// After calibration: each sample's jig-origin deviation from its placement's mean.
     pub residuals: Vec<SampleResidual>,
+    /// The ML estimator's sections (`sensor_std`, held parameters, conditioning, residuals
+    /// per string, validation), at the top level of the JSON.
+    #[serde(flatten)]
+    pub ml: Option<crate::report::ml::MlSection>,
 }
 
 /// One estimated parameter at the edge.
@@ -107,6 +114,22 @@ pub struct SampleResidual {
     pub deviation_norm_mm: f64,
 }
 
+/// Each sample's jig-origin deviation from its placement's mean, from an evaluation.
+pub(super) fn residuals_of(after: &Evaluation) -> Vec<SampleResidual> {
+    after
+        .placements
+        .iter()
+        .flat_map(|p| {
+            p.samples.iter().map(|s| SampleResidual {
+                id: s.id.clone(),
+                placement: p.name.clone(),
+                deviation_mm: s.origin_deviation_mm,
+                deviation_norm_mm: s.origin_deviation_norm_mm,
+            })
+        })
+        .collect()
+}
+
 /// The value of one parameter at the edge (mm or degrees).
 pub fn edge_value(p: ParamId, robot: &RobotModel, sensor: &Pose6) -> f64 {
     match p {
@@ -149,19 +172,7 @@ impl SolveReport {
                 }
             })
             .collect();
-        let residuals = evaluation
-            .after
-            .placements
-            .iter()
-            .flat_map(|p| {
-                p.samples.iter().map(|s| SampleResidual {
-                    id: s.id.clone(),
-                    placement: p.name.clone(),
-                    deviation_mm: s.origin_deviation_mm,
-                    deviation_norm_mm: s.origin_deviation_norm_mm,
-                })
-            })
-            .collect();
+        let residuals = residuals_of(&evaluation.after);
         SolveReport {
             dataset,
             method: Method::Seed,
@@ -183,6 +194,7 @@ impl SolveReport {
             },
             evaluation,
             residuals,
+            ml: None,
         }
     }
 
@@ -214,17 +226,21 @@ impl SolveReport {
             )?;
         }
         writeln!(s)?;
-        writeln!(
-            s,
-            "{:<14} {:>4} {:>14} {:>14} {:>12}",
-            "parameter", "unit", "nominal", "identified", "change"
-        )?;
-        for p in &self.parameters {
+        if let Some(ml) = &self.ml {
+            ml.write_parameters(s)?;
+        } else {
             writeln!(
                 s,
-                "{:<14} {:>4} {:>14.4} {:>14.4} {:>+12.4}",
-                p.name, p.unit, p.nominal, p.identified, p.change
+                "{:<14} {:>4} {:>14} {:>14} {:>12}",
+                "parameter", "unit", "nominal", "identified", "change"
             )?;
+            for p in &self.parameters {
+                writeln!(
+                    s,
+                    "{:<14} {:>4} {:>14.4} {:>14.4} {:>+12.4}",
+                    p.name, p.unit, p.nominal, p.identified, p.change
+                )?;
+            }
         }
         let v = &self.sensor;
         writeln!(
@@ -305,6 +321,10 @@ impl SolveReport {
                 "{:<16} {:<10} {:>9.4} {:>9.4} {:>9.4} {:>9.4}",
                 r.id, r.placement, d[0], d[1], d[2], r.deviation_norm_mm
             )?;
+        }
+        if let Some(ml) = &self.ml {
+            writeln!(s)?;
+            ml.write_details(s)?;
         }
         Ok(())
     }

@@ -1,11 +1,13 @@
-//! `scpcal solve DATASET [--method seed] [--params x,y,z,...] [--json]`: load a dataset, get
-//! each sample's jig pose from its five points, identify, report.
+//! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--json] [--report FILE.svg]`:
+//! load a dataset, identify, report. `ml` (the default) is in `ml_solve`; `seed` gets each
+//! sample's jig pose from its five points and runs the seed's differencing.
 
 use super::jig_pose::jig_pose;
 use super::report::{BeforeAfter, Method, SkippedSample, SolveReport};
 use super::{EXIT_DATA, EXIT_FAILURE, EXIT_USAGE};
 use crate::core::data::CalibrationData;
 use crate::core::identify::evaluation::{evaluate, EvaluationError};
+use crate::core::identify::ml::MlError;
 use crate::core::identify::seed::{self, SeedError, SeedOptions};
 use crate::core::identify::ParamId;
 use crate::core::pose::Iso3;
@@ -18,8 +20,9 @@ use std::path::{Path, PathBuf};
 pub struct SolveArgs {
     /// The dataset file (protocol/dataset.md).
     pub dataset: PathBuf,
-    /// The estimator.
-    #[arg(long, value_enum, default_value = "seed")]
+    /// The estimator: `ml` (maximum likelihood, with uncertainty and validation) or `seed`
+    /// (the seed paper's differencing, kept as a baseline).
+    #[arg(long, value_enum, default_value = "ml")]
     pub method: Method,
     /// Parameters to identify, comma separated: the SCP's `x,y,z,rx,ry,rz` and kinematic ones
     /// (`theta4`, `d1`, `a2`, `alpha3`; 1-based joints). Default: the six SCP parameters.
@@ -28,6 +31,17 @@ pub struct SolveArgs {
     /// Print the report as one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Also draw the report as an SVG picture into this file (Fig. 5 before/after, residuals
+    /// per sample and string, singular value spectrum).
+    #[arg(long, value_name = "FILE.svg")]
+    pub report: Option<PathBuf>,
+    /// ML only: robust loss against bad samples, `none`, `huber:K` or `cauchy:K` (K in units of
+    /// a sample's RMS whitened residual, e.g. `huber:2`). Default: none.
+    #[arg(long, value_name = "LOSS")]
+    pub robust: Option<String>,
+    /// ML only: also estimate the jig's string geometry (the drilled holes' positions).
+    #[arg(long)]
+    pub estimate_jig: bool,
 }
 
 /// Why a solve failed.
@@ -46,6 +60,15 @@ pub enum SolveError {
     NoUsableSamples { path: PathBuf, skipped: usize },
     #[error("{path}: seed estimator: {source}")]
     Seed { path: PathBuf, source: SeedError },
+    #[error("{path}: ML estimator: {source}")]
+    Ml { path: PathBuf, source: MlError },
+    #[error("--robust: {0}")]
+    Robust(String),
+    #[error("writing the report picture {path}: {source}")]
+    Report {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: evaluation: {source}")]
     Evaluation {
         path: PathBuf,
@@ -58,13 +81,14 @@ pub enum SolveError {
 impl SolveError {
     pub fn exit_code(&self) -> u8 {
         match self {
-            SolveError::Params(_) => EXIT_USAGE,
+            SolveError::Params(_) | SolveError::Robust(_) => EXIT_USAGE,
             SolveError::Read { .. }
             | SolveError::Dataset { .. }
             | SolveError::NoUsableSamples { .. }
             | SolveError::Seed { .. }
+            | SolveError::Ml { .. }
             | SolveError::Evaluation { .. } => EXIT_DATA,
-            SolveError::Output(_) => EXIT_FAILURE,
+            SolveError::Output(_) | SolveError::Report { .. } => EXIT_FAILURE,
         }
     }
 }
@@ -149,15 +173,16 @@ pub fn solve(args: &SolveArgs) -> Result<SolveReport, SolveError> {
     let dataset = read_dataset(path)?;
     let data = &dataset.data;
     let params = parse_params(args.params.as_deref(), data)?;
-    let (used, poses, skipped) = usable_samples(data);
-    if used.samples.is_empty() {
-        return Err(SolveError::NoUsableSamples {
-            path: path.clone(),
-            skipped: skipped.len(),
-        });
-    }
     match args.method {
+        Method::Ml => super::ml_solve::solve_ml(args, &dataset, params),
         Method::Seed => {
+            let (used, poses, skipped) = usable_samples(data);
+            if used.samples.is_empty() {
+                return Err(SolveError::NoUsableSamples {
+                    path: path.clone(),
+                    skipped: skipped.len(),
+                });
+            }
             let result = seed::identify(&used, &poses, &params, &SeedOptions::default()).map_err(
                 |source| SolveError::Seed {
                     path: path.clone(),
@@ -177,14 +202,18 @@ pub fn solve(args: &SolveArgs) -> Result<SolveReport, SolveError> {
             .map_err(eval_err)?;
             let after = evaluate(&used, &result.robot, &result.t_flange_sensor, &poses)
                 .map_err(eval_err)?;
-            Ok(SolveReport::from_seed(
+            let report = SolveReport::from_seed(
                 path.display().to_string(),
                 &used,
                 data.samples.len(),
                 skipped,
                 &result,
                 BeforeAfter { before, after },
-            ))
+            );
+            if let Some(file) = &args.report {
+                super::ml_solve::write_seed_svg(file, &report)?;
+            }
+            Ok(report)
         }
     }
 }

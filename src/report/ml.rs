@@ -335,6 +335,13 @@ impl MlSection {
     }
 
     pub fn write_text(&self, s: &mut String) -> fmt::Result {
+        self.write_parameters(s)?;
+        writeln!(s)?;
+        self.write_details(s)
+    }
+
+    /// The parameter table: nominal, identified, std.
+    pub fn write_parameters(&self, s: &mut String) -> fmt::Result {
         writeln!(
             s,
             "{:<20} {:>4} {:>14} {:>14} {:>10}",
@@ -351,9 +358,13 @@ impl MlSection {
             s,
             "sensor origin: expected error {:.3} mm (RMS over x, y, z)",
             self.sensor_origin_error_mm
-        )?;
+        )
+    }
+
+    /// Held parameters, correlations, conditioning, fit, outliers, validation, residuals.
+    pub fn write_details(&self, s: &mut String) -> fmt::Result {
         if !self.held.is_empty() {
-            writeln!(s, "\nheld at nominal:")?;
+            writeln!(s, "held at nominal:")?;
             for h in &self.held {
                 writeln!(s, "  {}: {}, held at nominal", h.name, h.reason)?;
             }

@@ -183,9 +183,23 @@ fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
         })
 }
 
-fn legend(out: &mut String, x: f64, y: f64, items: &[(&str, &str)]) {
-    let mut x = x;
-    for (colour, label) in items {
+/// A legend in the top right corner inside a panel whose top edge is at `top`.
+fn legend(out: &mut String, top: f64, items: &[(&str, &str)]) {
+    let widths: Vec<f64> = items
+        .iter()
+        .map(|(_, l)| 22.0 + 6.8 * l.chars().count() as f64)
+        .collect();
+    let total: f64 = widths.iter().sum::<f64>() + 8.0;
+    let right = LEFT + Panel::width() - 6.0;
+    let _ = write!(
+        out,
+        r##"<rect x="{:.1}" y="{:.1}" width="{total:.1}" height="22" fill="white" fill-opacity="0.85" stroke="#ccc"/>"##,
+        right - total,
+        top + 6.0
+    );
+    let y = top + 21.0;
+    let mut x = right - total + 12.0;
+    for ((colour, label), w) in items.iter().zip(&widths) {
         let _ = write!(
             out,
             r##"<circle cx="{x:.1}" cy="{:.1}" r="5" fill="{colour}"/><text x="{:.1}" y="{:.1}" font-size="12">{}</text>"##,
@@ -194,7 +208,7 @@ fn legend(out: &mut String, x: f64, y: f64, items: &[(&str, &str)]) {
             y,
             escape(label)
         );
-        x += 22.0 + 7.5 * label.chars().count() as f64;
+        x += w;
     }
 }
 
@@ -278,8 +292,7 @@ fn fig5_panel(out: &mut String, fig: &Figure, top: f64) {
     placement_labels(out, fig, &panel, &spans);
     legend(
         out,
-        WIDTH - 380.0,
-        top - 12.0,
+        top,
         &[(BEFORE, &fig.before_label), (AFTER, &fig.after_label)],
     );
 }
@@ -341,7 +354,7 @@ fn residual_panel(out: &mut String, fig: &Figure, top: f64) {
         .zip(STRING_NAMES)
         .map(|(c, n)| (*c, n))
         .collect();
-    legend(out, WIDTH - 300.0, top - 12.0, &items);
+    legend(out, top, &items);
 }
 
 fn spectrum_panel(out: &mut String, fig: &Figure, top: f64) {
@@ -392,8 +405,7 @@ fn spectrum_panel(out: &mut String, fig: &Figure, top: f64) {
     );
     legend(
         out,
-        WIDTH - 420.0,
-        top - 12.0,
+        top,
         &[
             (BEFORE, "all candidates, at the start"),
             (AFTER, "estimated, at the solution"),
