@@ -1,5 +1,6 @@
 //! The one integration-test binary; each module covers one area.
 mod dataset_doc;
+mod ml_cli;
 mod ml_coverage;
 mod ml_validation;
 mod ml_vs_seed;
