@@ -10,6 +10,7 @@ pub mod daemon;
 pub mod demo;
 mod jig_pose;
 pub mod mock_cell;
+pub mod ml_solve;
 pub mod report;
 pub mod simulate;
 pub mod solve;

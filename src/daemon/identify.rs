@@ -21,7 +21,7 @@ pub fn identify(settings: &Settings, dataset: &Path) -> Result<IdentifyOutput, S
         dataset: dataset.to_path_buf(),
         method: match settings.method {
             ConfigMethod::Seed => Method::Seed,
-            ConfigMethod::Ml => Method::Seed,
+            ConfigMethod::Ml => Method::Ml,
         },
         params: Some(
             settings
@@ -31,6 +31,9 @@ pub fn identify(settings: &Settings, dataset: &Path) -> Result<IdentifyOutput, S
                 .collect(),
         ),
         json: true,
+        report: None,
+        robust: None,
+        estimate_jig: false,
     };
     let report = solve(&args).map_err(|e| e.to_string())?;
     let result = serde_json::to_value(&report).map_err(|e| e.to_string())?;

@@ -1,6 +1,10 @@
 //! The one integration-test binary; each module covers one area.
 mod dataset_doc;
 mod operator;
+mod ml_cli;
+mod ml_coverage;
+mod ml_validation;
+mod ml_vs_seed;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;

@@ -1,0 +1,679 @@
+//! Maximum-likelihood identification in the sensor's own measurements.
+//!
+//! # The problem
+//! Unknowns ([`Unknown`]): the six SCP numbers (`t_flange_sensor`, absolute `trans-rz-ry-rx`),
+//! the selected kinematic parameters, one jig pose per placement (a *local* perturbation
+//! `t_base_jig = t_base_jig_start · T(δ)`, δ starting at 0, so no gimbal lock), and optionally
+//! the jig's string geometry (offsets of its drilled holes, with the gauge of `{J}` fixed, see
+//! [`HoleCoord`]).
+//!
+//! Residuals: for every sample and every string, the measured `(y, z)` minus the predicted
+//! crossing of the laser sheet with that string (`CrossingModel`), given all unknowns and the
+//! joint readings. The Jacobian is analytic (`PoseParams::derivatives`, `FlangeKinematics`,
+//! `CrossingModel`) and checked against finite differences in the tests.
+//!
+//! Weights: each sample's ten residuals have covariance `σ_s² I + σ_q² J_q J_qᵀ`, where
+//! `J_q = ∂(y,z)/∂q` (all joints): encoder noise moves the predicted crossings through the
+//! kinematics. Each block is whitened by the inverse of its Cholesky factor, evaluated at the
+//! *current* estimate: every accepted LM step re-linearises, whiteners included (trial steps
+//! are judged with the whiteners of the point they start from), so at convergence the weights
+//! belong to the final estimate. The robust loss (iteratively reweighted least squares, one
+//! weight per sample) runs in outer passes that repeat until the weights change by less than
+//! 1e-3 and no estimate moves by more than 1e-3 of its standard deviation.
+//!
+//! Solver: Levenberg-Marquardt on the block-assembled normal equations ([`lm`]; why not the
+//! `levenberg-marquardt` crate is measured there).
+//!
+//! Identifiability is decided from the whitened Jacobian at the start values before the solve
+//! ([`super::observability`]); parameters the data cannot determine are held at nominal.
+//!
+//! The planner uses [`whitened_jacobian`] and [`super::observability::predicted_covariance`] to
+//! predict the uncertainty of a set of poses without measurements.
+
+mod lm;
+mod model;
+mod unknowns;
+
+use super::observability::{
+    self, ColumnInfo, Conditioning, Correlation, HeldReason, IdentifiabilityOptions,
+    ObservabilityError,
+};
+use super::validation::{self, Outlier, OutlierOptions};
+use super::ParamId;
+use crate::core::data::CalibrationData;
+use crate::core::five_point::{
+    jig_pose_from_five_points, FivePointError, FivePointTolerances, Labelling,
+};
+use crate::core::jig::{FivePoints, Jig, StringId};
+use crate::core::pose::Iso3;
+use crate::core::robot::KinematicsError;
+use model::{check_size, eval_error, eval_sample, measured, robust_weights, Problem};
+use nalgebra::{DMatrix, Vector2};
+use std::fmt;
+
+pub use model::{whitened_jacobian, WhitenedJacobian};
+pub use unknowns::{Hole, HoleAxis, HoleCoord, MlState, Unknown};
+
+/// Ten measured coordinates per sample: `(y, z)` of the five strings, by [`StringId::index`].
+pub const ROWS_PER_SAMPLE: usize = 10;
+
+/// Caps that keep the dense solver within memory and time.
+pub const MAX_SAMPLES: usize = 20_000;
+pub const MAX_UNKNOWNS: usize = 400;
+const MAX_JACOBIAN_ENTRIES: usize = 30_000_000;
+
+/// How noisy the measurements are: the figures the weights are made of.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Sensor noise, mm per coordinate (standard deviation).
+    pub sensor_sigma_mm: f64,
+    /// Joint-reading noise, radians (standard deviation, every joint).
+    pub joint_sigma_rad: f64,
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            sensor_sigma_mm: 0.05,
+            joint_sigma_rad: 0.002f64.to_radians(),
+        }
+    }
+}
+
+/// A loss that lets bad samples count less. `k` is in units of a sample's RMS whitened
+/// residual (about 1 for a sample that fits the noise model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobustLoss {
+    None,
+    Huber { k: f64 },
+    Cauchy { k: f64 },
+}
+
+impl RobustLoss {
+    /// IRLS weight of a sample with RMS whitened residual `u`.
+    pub fn weight(&self, u: f64) -> f64 {
+        match *self {
+            RobustLoss::None => 1.0,
+            RobustLoss::Huber { k } => {
+                if u <= k {
+                    1.0
+                } else {
+                    k / u
+                }
+            }
+            RobustLoss::Cauchy { k } => 1.0 / (1.0 + (u / k).powi(2)),
+        }
+    }
+}
+
+/// Everything the estimator can be told.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlOptions {
+    pub noise: NoiseModel,
+    pub robust: RobustLoss,
+    /// The SCP components and kinematic parameters to identify (the SCP components not listed
+    /// are held at nominal). Jig poses are always estimated.
+    pub params: Vec<ParamId>,
+    /// Also estimate the jig's string geometry (ten hole coordinates).
+    pub estimate_jig_geometry: bool,
+    /// Most LM iterations per pass.
+    pub max_iterations: usize,
+    /// LM stops when a step would lower the cost by less than this (chi-square units: the
+    /// cost is the sum of squared whitened residuals).
+    pub tolerance: f64,
+    /// Largest number of outer passes (weights re-evaluated at the new estimate).
+    pub max_passes: usize,
+    pub identifiability: IdentifiabilityOptions,
+    pub outliers: OutlierOptions,
+}
+
+impl Default for MlOptions {
+    fn default() -> Self {
+        MlOptions {
+            noise: NoiseModel::default(),
+            robust: RobustLoss::None,
+            params: ParamId::SENSOR_ALL.to_vec(),
+            estimate_jig_geometry: false,
+            max_iterations: 100,
+            tolerance: 1e-10,
+            max_passes: 20,
+            identifiability: IdentifiabilityOptions::default(),
+            outliers: OutlierOptions::default(),
+        }
+    }
+}
+
+/// Why the estimator cannot run or did not finish.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MlError {
+    #[error("the dataset has no samples")]
+    NoSamples,
+    #[error("sample {sample}: placement index {placement} does not exist")]
+    BadPlacement { sample: String, placement: usize },
+    #[error("sample {sample}: {source}")]
+    Kinematics {
+        sample: String,
+        source: KinematicsError,
+    },
+    #[error("sample {sample}: a measured point is not a finite number")]
+    PointNotFinite { sample: String },
+    #[error(
+        "sample {sample}: string {string} is parallel to the laser sheet at the current estimate"
+    )]
+    Parallel { sample: String, string: StringId },
+    #[error("placement {placement}: no sample gives a jig pose to start from ({source})")]
+    NoStart {
+        placement: String,
+        source: FivePointError,
+    },
+    #[error("noise figures must be finite, the sensor's positive and the joints' non-negative")]
+    BadNoise,
+    #[error("parameter {0} does not exist on this robot")]
+    BadParam(String),
+    #[error(
+        "the problem is too large for the dense solver ({rows} residuals x {columns} unknowns)"
+    )]
+    TooLarge { rows: usize, columns: usize },
+    #[error("more than {MAX_SAMPLES} samples")]
+    TooManySamples,
+    #[error(transparent)]
+    Observability(#[from] ObservabilityError),
+    #[error("the solver stopped without converging: {0}")]
+    NotConverged(String),
+    #[error("the covariance cannot be computed: the estimated parameters are not independent")]
+    SingularCovariance,
+}
+
+/// One held parameter and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldParam {
+    pub unknown: Unknown,
+    pub name: String,
+    pub reason: HeldReason,
+}
+
+impl fmt::Display for HeldParam {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}, held at nominal", self.name, self.reason)
+    }
+}
+
+/// One estimated parameter: nominal, estimate, standard deviation (core units, mm/radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    pub unknown: Unknown,
+    pub name: String,
+    pub nominal: f64,
+    pub value: f64,
+    pub std: f64,
+}
+
+impl Estimate {
+    /// `(nominal, value, std)` in edge units (mm, degrees).
+    pub fn edge(&self) -> (f64, f64, f64) {
+        if self.unknown.is_angle() {
+            (
+                self.nominal.to_degrees(),
+                self.value.to_degrees(),
+                self.std.to_degrees(),
+            )
+        } else {
+            (self.nominal, self.value, self.std)
+        }
+    }
+}
+
+/// One sample's fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleResidual {
+    pub sample: String,
+    pub placement: usize,
+    /// Measured minus predicted `(y, z)`, per string, mm.
+    pub per_string_mm: [Vector2<f64>; 5],
+    /// Squared norm of the whitened residual (configured noise, before robust weights).
+    pub whitened_sq: f64,
+    /// The robust weight (1 without a robust loss).
+    pub weight: f64,
+    /// Share of this sample's ten coordinates taken up by the fit (`trace` of its hat block).
+    pub leverage: f64,
+}
+
+impl SampleResidual {
+    /// RMS of the ten coordinates, mm.
+    pub fn rms_mm(&self) -> f64 {
+        (self
+            .per_string_mm
+            .iter()
+            .map(|v| v.norm_squared())
+            .sum::<f64>()
+            / ROWS_PER_SAMPLE as f64)
+            .sqrt()
+    }
+}
+
+/// How the solver went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverReport {
+    /// Outer passes (weights re-evaluated between them).
+    pub passes: usize,
+    /// LM iterations over all passes.
+    pub iterations: usize,
+    /// Cost evaluations over all passes.
+    pub evaluations: usize,
+}
+
+/// The outcome of [`solve`].
+#[derive(Debug, Clone)]
+pub struct MlSolution {
+    pub placements: Vec<String>,
+    /// The nominal values (start point with jig perturbations 0).
+    pub start: MlState,
+    /// The estimate.
+    pub state: MlState,
+    /// Estimated unknowns, in priority order (jig poses first), with their std.
+    pub estimates: Vec<Estimate>,
+    pub held: Vec<HeldParam>,
+    /// Covariance of `estimates`, core units, scaled by `variance_factor`.
+    pub covariance: DMatrix<f64>,
+    /// A-posteriori variance of unit weight: weighted cost over degrees of freedom. Near 1
+    /// when the noise figures are right.
+    pub variance_factor: f64,
+    pub degrees_of_freedom: usize,
+    /// Conditioning of all candidate unknowns at the start, and of the estimated ones at the end.
+    pub conditioning_before: Conditioning,
+    pub conditioning_after: Conditioning,
+    /// Correlations above the limit between identified (non-nuisance) parameters.
+    pub correlations: Vec<Correlation>,
+    pub residuals: Vec<SampleResidual>,
+    pub outliers: Vec<Outlier>,
+    pub solver: SolverReport,
+}
+
+impl MlSolution {
+    /// The estimate of one unknown, if it was estimated.
+    pub fn estimate(&self, u: &Unknown) -> Option<&Estimate> {
+        self.estimates.iter().find(|e| e.unknown == *u)
+    }
+
+    /// Std of each SCP component in core units, `None` when held.
+    pub fn sensor_std(&self) -> [Option<f64>; 6] {
+        std::array::from_fn(|i| {
+            self.estimate(&Unknown::Param(ParamId::Sensor(i)))
+                .map(|e| e.std)
+        })
+    }
+
+    /// Expected (RMS) error of the sensor frame's origin on the flange, mm:
+    /// `sqrt(σx² + σy² + σz²)`, held components counting 0.
+    pub fn sensor_origin_error_mm(&self) -> f64 {
+        self.sensor_std()[..3]
+            .iter()
+            .map(|s| s.unwrap_or(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// RMS of all residuals, mm.
+    pub fn rms_mm(&self) -> f64 {
+        let n = self.residuals.len().max(1) as f64;
+        (self
+            .residuals
+            .iter()
+            .map(|r| r.rms_mm().powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+    }
+}
+
+fn validate(data: &CalibrationData, opts: &MlOptions) -> Result<(), MlError> {
+    if data.samples.is_empty() {
+        return Err(MlError::NoSamples);
+    }
+    if data.samples.len() > MAX_SAMPLES {
+        return Err(MlError::TooManySamples);
+    }
+    let n = opts.noise;
+    if !(n.sensor_sigma_mm.is_finite()
+        && n.sensor_sigma_mm > 0.0
+        && n.joint_sigma_rad.is_finite()
+        && n.joint_sigma_rad >= 0.0)
+    {
+        return Err(MlError::BadNoise);
+    }
+    for p in &opts.params {
+        let ok = match p {
+            ParamId::Sensor(i) => *i < 6,
+            ParamId::Kin(k) => k.joint < data.robot_nominal.joint_count(),
+        };
+        if !ok {
+            return Err(MlError::BadParam(format!("{p:?}")));
+        }
+    }
+    for s in &data.samples {
+        if s.placement >= data.placements.len() {
+            return Err(MlError::BadPlacement {
+                sample: s.id.clone(),
+                placement: s.placement,
+            });
+        }
+        if s.points
+            .iter()
+            .any(|p| !(p.x.is_finite() && p.y.is_finite()))
+        {
+            return Err(MlError::PointNotFinite {
+                sample: s.id.clone(),
+            });
+        }
+        data.robot_nominal
+            .t_base_flange(&s.joints_rad)
+            .map_err(|source| MlError::Kinematics {
+                sample: s.id.clone(),
+                source,
+            })?;
+    }
+    Ok(())
+}
+
+/// `t_sensor_jig` of one sample from its five points (`core::five_point`, known labelling,
+/// default tolerances).
+pub(crate) fn t_sensor_jig_of(jig: &Jig, points: &FivePoints) -> Result<Iso3, FivePointError> {
+    jig_pose_from_five_points(
+        jig,
+        points,
+        Labelling::Known,
+        &FivePointTolerances::default(),
+    )
+    .map(|e| e.t_sensor_jig)
+}
+
+/// The start values: nominal robot and SCP; each placement's jig pose from the five-point pose
+/// of its first sample that gives one.
+pub fn start_state(data: &CalibrationData) -> Result<MlState, MlError> {
+    let t_flange_sensor = data.t_flange_sensor_nominal.to_isometry();
+    let mut t_base_jig = Vec::with_capacity(data.placements.len());
+    for (p, name) in data.placements.iter().enumerate() {
+        let mut last_error = None;
+        let mut found = None;
+        for s in data.samples_of(p) {
+            match t_sensor_jig_of(&data.jig, &s.points) {
+                Ok(t_sensor_jig) => {
+                    let t_base_flange =
+                        data.robot_nominal
+                            .t_base_flange(&s.joints_rad)
+                            .map_err(|source| MlError::Kinematics {
+                                sample: s.id.clone(),
+                                source,
+                            })?;
+                    found = Some(t_base_flange * t_flange_sensor * t_sensor_jig);
+                    break;
+                }
+                Err(e) => last_error = Some(e),
+            }
+        }
+        match (found, last_error) {
+            (Some(t), _) => t_base_jig.push(t),
+            (None, Some(source)) => {
+                return Err(MlError::NoStart {
+                    placement: name.clone(),
+                    source,
+                })
+            }
+            // No samples: the placement takes no part.
+            (None, None) => t_base_jig.push(Iso3::identity()),
+        }
+    }
+    Ok(MlState::new(
+        data.robot_nominal.clone(),
+        data.t_flange_sensor_nominal,
+        data.jig.clone(),
+        t_base_jig,
+    ))
+}
+
+/// Every candidate unknown in priority order: jig poses (placements with samples), the
+/// selected SCP components, the selected kinematic parameters, the jig geometry.
+fn candidates(data: &CalibrationData, opts: &MlOptions) -> Vec<Unknown> {
+    let mut out = Vec::new();
+    for p in 0..data.placements.len() {
+        if data.samples_of(p).next().is_some() {
+            out.extend((0..6).map(|component| Unknown::JigPose {
+                placement: p,
+                component,
+            }));
+        }
+    }
+    for i in 0..6 {
+        if opts.params.contains(&ParamId::Sensor(i)) {
+            out.push(Unknown::Param(ParamId::Sensor(i)));
+        }
+    }
+    for p in &opts.params {
+        let u = Unknown::Param(*p);
+        if matches!(p, ParamId::Kin(_)) && !out.contains(&u) {
+            out.push(u);
+        }
+    }
+    if opts.estimate_jig_geometry {
+        out.extend(HoleCoord::FREE.iter().map(|h| Unknown::JigHole(*h)));
+    }
+    out
+}
+
+/// The outcome of [`fit`]: the estimate with the robust weights it is optimal for.
+pub(crate) struct Fit {
+    pub state: MlState,
+    pub weights: Vec<f64>,
+    pub report: SolverReport,
+}
+
+/// The largest change between two states over `columns`, in units of each column's standard
+/// deviation (from `JᵀJ` of the configured noise).
+fn change_in_std(a: &MlState, b: &MlState, columns: &[Unknown], normal: &DMatrix<f64>) -> f64 {
+    let Some(cov) = observability::covariance_from_normal(normal, 1.0) else {
+        return f64::INFINITY;
+    };
+    columns
+        .iter()
+        .enumerate()
+        .map(|(i, u)| (a.get(u) - b.get(u)).abs() / cov[(i, i)].sqrt())
+        .fold(0.0, f64::max)
+}
+
+/// Runs the outer passes (weights re-evaluated at the new estimate) of LM from `state` over
+/// `columns`.
+pub(crate) fn fit(
+    data: &CalibrationData,
+    mut state: MlState,
+    columns: &[Unknown],
+    opts: &MlOptions,
+) -> Result<Fit, MlError> {
+    let mut weights: Vec<f64> = vec![1.0; data.samples.len()];
+    let mut report = SolverReport {
+        passes: 0,
+        iterations: 0,
+        evaluations: 0,
+    };
+    let settings = lm::LmSettings {
+        max_iterations: opts.max_iterations.max(1),
+        tolerance: opts.tolerance,
+    };
+    while report.passes < opts.max_passes.max(1) {
+        report.passes += 1;
+        let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
+        let problem = Problem::new(data, columns, opts.noise, &sqrt_weights);
+        let before = state.clone();
+        let out = lm::minimize(&problem, state, &settings)?;
+        report.iterations += out.iterations;
+        report.evaluations += out.evaluations;
+        state = out.state;
+        if opts.robust == RobustLoss::None {
+            break;
+        }
+        let new_weights = robust_weights(&opts.robust, &out.linearization.whitened);
+        let weight_change = new_weights
+            .iter()
+            .zip(&weights)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if report.passes > 1
+            && weight_change < 1e-3
+            && change_in_std(&before, &state, columns, &out.normal) < 1e-3
+        {
+            break;
+        }
+        weights = new_weights;
+    }
+    Ok(Fit {
+        state,
+        weights,
+        report,
+    })
+}
+
+/// Measured minus predicted `(y, z)` per string for every sample at `state`, mm.
+pub fn sample_residuals_mm(
+    data: &CalibrationData,
+    state: &MlState,
+) -> Result<Vec<[Vector2<f64>; 5]>, MlError> {
+    let jig = state.jig();
+    data.samples
+        .iter()
+        .map(|s| {
+            let e = eval_sample(state, &jig, s.placement, &s.joints_rad, None, false)
+                .map_err(|e| eval_error(&s.id, e))?;
+            let raw = measured(&s.points) - e.predicted;
+            Ok(std::array::from_fn(|k| {
+                Vector2::new(raw[2 * k], raw[2 * k + 1])
+            }))
+        })
+        .collect()
+}
+
+/// The maximum-likelihood identification of `data`.
+pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlError> {
+    validate(data, opts)?;
+    let start = start_state(data)?;
+    let candidates = candidates(data, opts);
+    let rows = data.samples.len() * ROWS_PER_SAMPLE;
+    check_size(rows, candidates.len())?;
+    let placements = &data.placements;
+    let infos: Vec<ColumnInfo> = candidates
+        .iter()
+        .map(|u| u.column_info(placements))
+        .collect();
+
+    // Identifiability at the start values, configured noise, no robust weights.
+    let ones = vec![1.0; data.samples.len()];
+    let problem0 = Problem::new(data, &candidates, opts.noise, &ones);
+    let j0 = problem0.dense_jacobian(&problem0.linearize(&start)?.blocks);
+    let r0 = observability::triangular_factor(&j0);
+    let conditioning_before = observability::conditioning_from_r(&r0, rows);
+    let selection = observability::select_identifiable_from_r(&r0, &infos, &opts.identifiability)?;
+    let columns: Vec<Unknown> = selection.estimated.iter().map(|&k| candidates[k]).collect();
+    let mut held: Vec<HeldParam> = Vec::new();
+    for i in 0..6 {
+        if !opts.params.contains(&ParamId::Sensor(i)) {
+            let unknown = Unknown::Param(ParamId::Sensor(i));
+            held.push(HeldParam {
+                unknown,
+                name: unknown.name(placements),
+                reason: HeldReason::NotSelected,
+            });
+        }
+    }
+    for (k, reason) in &selection.held {
+        held.push(HeldParam {
+            unknown: candidates[*k],
+            name: infos[*k].name.clone(),
+            reason: reason.clone(),
+        });
+    }
+
+    let Fit {
+        state,
+        weights,
+        report: solver,
+    } = fit(data, start.clone(), &columns, opts)?;
+
+    // Uncertainty at the solution, with the weights that belong to it.
+    let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
+    let problem = Problem::new(data, &columns, opts.noise, &sqrt_weights);
+    let lin = problem.linearize(&state)?;
+    let (normal, _, cost) = problem.normal_equations(&lin.blocks);
+    let conditioning_after = observability::conditioning_from_normal(&normal, rows);
+    let degrees_of_freedom = rows.saturating_sub(columns.len());
+    let variance_factor = if degrees_of_freedom > 0 {
+        cost / degrees_of_freedom as f64
+    } else {
+        f64::NAN
+    };
+    let unscaled = if columns.is_empty() {
+        DMatrix::zeros(0, 0)
+    } else {
+        observability::covariance_from_normal(&normal, 1.0).ok_or(MlError::SingularCovariance)?
+    };
+    let covariance = &unscaled
+        * if variance_factor.is_finite() {
+            variance_factor
+        } else {
+            1.0
+        };
+    let estimates: Vec<Estimate> = columns
+        .iter()
+        .enumerate()
+        .map(|(i, u)| Estimate {
+            unknown: *u,
+            name: u.name(placements),
+            nominal: start.get(u),
+            value: state.get(u),
+            std: covariance[(i, i)].max(0.0).sqrt(),
+        })
+        .collect();
+    let names: Vec<String> = estimates.iter().map(|e| e.name.clone()).collect();
+    let keep: Vec<bool> = columns.iter().map(|u| !u.is_nuisance()).collect();
+    let correlations = observability::correlations(
+        &covariance,
+        &names,
+        &keep,
+        opts.identifiability.correlation_limit,
+    );
+
+    // Per-sample residuals, whitened norms and leverages.
+    let leverages = problem.leverages(&lin.blocks, &unscaled);
+    let raw = sample_residuals_mm(data, &state)?;
+    let residuals: Vec<SampleResidual> = data
+        .samples
+        .iter()
+        .enumerate()
+        .map(|(i, s)| SampleResidual {
+            sample: s.id.clone(),
+            placement: s.placement,
+            per_string_mm: raw[i],
+            whitened_sq: lin.whitened[i].norm_squared(),
+            weight: weights[i],
+            leverage: leverages[i],
+        })
+        .collect();
+    let outliers = validation::find_outliers(&residuals, &opts.outliers);
+
+    Ok(MlSolution {
+        placements: placements.clone(),
+        start,
+        state,
+        estimates,
+        held,
+        covariance,
+        variance_factor,
+        degrees_of_freedom,
+        conditioning_before,
+        conditioning_after,
+        correlations,
+        residuals,
+        outliers,
+        solver,
+    })
+}
+
+#[cfg(test)]
+mod tests;
