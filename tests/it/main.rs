@@ -5,6 +5,7 @@ mod ml_cli;
 mod ml_coverage;
 mod ml_validation;
 mod ml_vs_seed;
+mod mock_cell_doc;
 mod operator;
 mod robot_link;
 mod sensor_link;
