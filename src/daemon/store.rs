@@ -11,7 +11,7 @@
 //!   active.json                    the active calibration: the file other cell software reads
 //!   taught.json                    poses recorded with `teach`
 //! ```
-//! Every write goes through [`write_atomic`]: a reader (or the daemon after a power loss)
+//! The formats are documented in `protocol/state.md`. Every write goes through [`write_atomic`]: a reader (or the daemon after a power loss)
 //! sees either the old file or the new one.
 
 use super::api::Phase;

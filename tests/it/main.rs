@@ -10,3 +10,4 @@ mod operator;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;
+mod state_doc;

@@ -1,0 +1,26 @@
+//! `protocol/state.md`: every example parses with the types the daemon reads them with.
+
+use scpcal::core::sim::TruthFile;
+use scpcal::daemon::store::{CalibrationRecord, CampaignRecord};
+
+fn json_blocks() -> Vec<&'static str> {
+    include_str!("../../protocol/state.md")
+        .split("```json\n")
+        .skip(1)
+        .filter_map(|rest| rest.split("```").next())
+        .collect()
+}
+
+#[test]
+fn every_example_parses() {
+    let blocks = json_blocks();
+    assert_eq!(blocks.len(), 3, "calibration, campaign and truth examples");
+    let cal: CalibrationRecord = serde_json::from_str(blocks[0]).unwrap();
+    assert_eq!(cal.format, CalibrationRecord::FORMAT);
+    assert_eq!(cal.pose_convention, "trans-rz-ry-rx");
+    let campaign: CampaignRecord = serde_json::from_str(blocks[1]).unwrap();
+    assert_eq!(campaign.format, CampaignRecord::FORMAT);
+    assert_eq!(campaign.sample_id(0, 2), "A-03");
+    let truth: TruthFile = serde_json::from_str(blocks[2]).unwrap();
+    assert_eq!(truth.format, TruthFile::FORMAT);
+}
