@@ -156,8 +156,14 @@ impl Default for FivePointTolerances {
 /// The jig's pose found from one profile, with the figures that say how far to trust it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JigPoseEstimate {
-    /// Pose of `{J}` in `{P}`.
+    /// Pose of `{J}` in `{P}`: the rigid fit refined in the sensor's own coordinates (the
+    /// least-squares pose for this one profile).
     pub t_sensor_jig: Iso3,
+    /// The seed paper's pose (Section 3 as restored in geometry.md): the closed form of the
+    /// chosen hypothesis and the rigid fit of its five points, without the refinement. Its
+    /// error grows with Eq. 7's noise amplification; the seed estimator uses it, to stay a
+    /// faithful baseline.
+    pub t_sensor_jig_seed: Iso3,
     /// `|h1(face AB) - h1(face AC)|` of the chosen hypothesis, mm.
     pub h1_disagreement_mm: f64,
     /// RMS over the five strings of the distance between the measured point and the crossing
@@ -266,6 +272,7 @@ pub fn jig_pose_from_five_points(
     )?;
     Ok(JigPoseEstimate {
         t_sensor_jig: refined.t_sensor_jig,
+        t_sensor_jig_seed: best.t_sensor_jig,
         h1_disagreement_mm: best.disagreement,
         fit_rms_mm: refined.rms,
         margin_mm,

@@ -1,13 +1,13 @@
 //! The ML estimator against the seed's, on the seed's scenario (`SimConfig::default()`: three
 //! placements x seven wrist-only poses, 0.05 mm sensor noise, jig manufacturing error).
 //!
-//! The issue asked for "at least ten times smaller"; on this simulator with this seed
-//! implementation that is not what the data allow. Measured (SCP origin error): default
-//! scenario ML 0.52 mm vs seed 1.19 mm (2.3x); mean over 20 cells (seeds 100..120) ML 0.36 mm vs
-//! seed 1.89 mm (5.2x; per-cell ratios 1.8x to 12.6x, median 4.5x). The ML error is at its
-//! Cramér-Rao level (its reported std, about 0.4 mm on the origin, covers the truth as often as
-//! claimed: `ml_coverage`), so a tenfold margin would need a seed error of 4 mm or more. The
-//! assertions below are the factors that hold, with a margin.
+//! The seed estimator gets what the seed paper computes: each sample's jig pose from Section 3
+//! (closed form and rigid fit, `JigPoseEstimate::t_sensor_jig_seed`), whose Eq. 7 amplifies the
+//! sensor noise into the pose. The ML fit works on the raw points. Measured (SCP origin error,
+//! `cargo test --release --test it ml_vs_seed -- --nocapture`): default scenario ML 0.52 mm vs
+//! seed 11.6 mm (22x); mean over 20 cells (seeds 100..120) ML 0.36 mm vs seed 4.35 mm (12x).
+//! The ML error is at its Cramér-Rao level (its reported std covers the truth as often as
+//! claimed: `ml_coverage`).
 
 use scpcal::core::data::CalibrationData;
 use scpcal::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
@@ -30,7 +30,7 @@ fn usable(data: &CalibrationData) -> (CalibrationData, Vec<Iso3>) {
             &FivePointTolerances::default(),
         ) {
             used.samples.push(s.clone());
-            poses.push(e.t_sensor_jig);
+            poses.push(e.t_sensor_jig_seed);
         }
     }
     (used, poses)
@@ -57,15 +57,15 @@ fn errors(config: &SimConfig) -> (f64, f64) {
 }
 
 #[test]
-fn ml_is_at_least_twice_as_close_as_the_seed_on_its_own_scenario() {
+fn ml_is_at_least_ten_times_closer_than_the_seed_on_its_own_scenario() {
     let (ml, seed) = errors(&SimConfig::default());
     println!("default scenario: SCP origin error ML {ml:.3} mm, seed {seed:.3} mm");
     assert!(ml < 1.0, "ML {ml} mm");
-    assert!(ml * 2.0 <= seed, "ML {ml} mm vs seed {seed} mm");
+    assert!(ml * 10.0 <= seed, "ML {ml} mm vs seed {seed} mm");
 }
 
 #[test]
-fn over_many_noise_draws_ml_is_four_times_closer_than_the_seed() {
+fn over_many_cells_ml_is_five_times_closer_than_the_seed() {
     let n = 20;
     let (mut ml_sum, mut seed_sum) = (0.0, 0.0);
     for seed in 100..100 + n {
@@ -78,5 +78,5 @@ fn over_many_noise_draws_ml_is_four_times_closer_than_the_seed() {
     }
     let (ml, seed) = (ml_sum / n as f64, seed_sum / n as f64);
     println!("mean over {n} cells: SCP origin error ML {ml:.3} mm, seed {seed:.3} mm");
-    assert!(ml * 4.0 <= seed, "ML {ml} mm vs seed {seed} mm");
+    assert!(ml * 5.0 <= seed, "ML {ml} mm vs seed {seed} mm");
 }
