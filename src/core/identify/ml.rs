@@ -434,27 +434,39 @@ pub fn start_state(data: &CalibrationData) -> Result<MlState, MlError> {
 /// Every candidate unknown in priority order: jig poses (placements with samples), the
 /// selected SCP components, the selected kinematic parameters, the jig geometry.
 fn candidates(data: &CalibrationData, opts: &MlOptions) -> Vec<Unknown> {
+    let with_samples: Vec<usize> = (0..data.placements.len())
+        .filter(|p| data.samples_of(*p).next().is_some())
+        .collect();
+    unknowns_for(&with_samples, &opts.params, opts.estimate_jig_geometry)
+}
+
+/// The unknowns of a problem over the given placements, in the priority order the
+/// identifiability test expects (jig poses, SCP, kinematics, jig geometry). For the planner:
+/// pass the result to [`whitened_jacobian`].
+pub fn unknowns_for(
+    placements: &[usize],
+    params: &[ParamId],
+    estimate_jig_geometry: bool,
+) -> Vec<Unknown> {
     let mut out = Vec::new();
-    for p in 0..data.placements.len() {
-        if data.samples_of(p).next().is_some() {
-            out.extend((0..6).map(|component| Unknown::JigPose {
-                placement: p,
-                component,
-            }));
-        }
+    for &p in placements {
+        out.extend((0..6).map(|component| Unknown::JigPose {
+            placement: p,
+            component,
+        }));
     }
     for i in 0..6 {
-        if opts.params.contains(&ParamId::Sensor(i)) {
+        if params.contains(&ParamId::Sensor(i)) {
             out.push(Unknown::Param(ParamId::Sensor(i)));
         }
     }
-    for p in &opts.params {
+    for p in params {
         let u = Unknown::Param(*p);
         if matches!(p, ParamId::Kin(_)) && !out.contains(&u) {
             out.push(u);
         }
     }
-    if opts.estimate_jig_geometry {
+    if estimate_jig_geometry {
         out.extend(HoleCoord::FREE.iter().map(|h| Unknown::JigHole(*h)));
     }
     out

@@ -312,3 +312,48 @@ fn bad_options_and_data_are_refused() {
         MlError::NoSamples
     );
 }
+
+#[test]
+fn planner_predicts_the_scp_std_without_measurements() {
+    // Nominal model, true jig poses, the default campaign's joint configurations: what the
+    // planner has before anything is measured.
+    let (cell, data) = cell(SimConfig::default());
+    let state = MlState::new(
+        data.robot_nominal.clone(),
+        data.t_flange_sensor_nominal,
+        data.jig.clone(),
+        cell.truth.placements.iter().map(|p| p.t_base_jig).collect(),
+    );
+    let configs: Vec<(usize, Vec<f64>)> = data
+        .samples
+        .iter()
+        .map(|s| (s.placement, s.joints_rad.clone()))
+        .collect();
+    let mut params = ParamId::SENSOR_ALL.to_vec();
+    params.push(kin("d1"));
+    let unknowns = unknowns_for(&[0, 1, 2], &params, false);
+    let noise = NoiseModel::default();
+    let wj = whitened_jacobian(&state, &configs, &unknowns, &noise, &data.placements).unwrap();
+    let pred = predicted_covariance(&wj, &IdentifiabilityOptions::default()).unwrap();
+    assert!(pred
+        .held
+        .iter()
+        .any(|(u, _)| *u == Unknown::Param(kin("d1"))));
+    let std = pred.sensor_std_edge();
+    // Close to what the solve reports on the measured data (about 0.2 / 0.13 / 0.35 mm).
+    let sol = solve(&data, &MlOptions::default()).unwrap();
+    for (i, s) in std.iter().enumerate() {
+        let p = s.unwrap();
+        let r = sol.sensor_std()[i].unwrap() / sol.variance_factor.sqrt();
+        let r = if i >= 3 { r.to_degrees() } else { r };
+        assert!(
+            (p / r - 1.0).abs() < 0.2,
+            "{i}: predicted {p} vs solved {r}"
+        );
+    }
+    // Every other configuration (each placement keeps some): larger predicted std.
+    let every_other: Vec<(usize, Vec<f64>)> = configs.iter().step_by(2).cloned().collect();
+    let half = whitened_jacobian(&state, &every_other, &unknowns, &noise, &data.placements);
+    let half = predicted_covariance(&half.unwrap(), &IdentifiabilityOptions::default()).unwrap();
+    assert!(half.sensor_std_edge()[0].unwrap() > std[0].unwrap());
+}
