@@ -1,5 +1,5 @@
 //! The one integration-test binary; each module covers one area.
-mod dataset_doc;
+pub mod dataset_doc;
 mod five_point_sim;
 mod ml_cli;
 mod ml_coverage;
@@ -9,3 +9,4 @@ mod operator;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;
+mod solve_report_doc;
