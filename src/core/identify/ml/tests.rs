@@ -357,3 +357,32 @@ fn planner_predicts_the_scp_std_without_measurements() {
     let half = predicted_covariance(&half.unwrap(), &IdentifiabilityOptions::default()).unwrap();
     assert!(half.sensor_std_edge()[0].unwrap() > std[0].unwrap());
 }
+
+mod garbage {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        /// Whatever the points and readings, the estimator answers (a result or an error)
+        /// and never panics.
+        #[test]
+        fn any_points_and_readings_give_an_answer(
+            noise in proptest::collection::vec(-1e3f64..1e3, 210),
+            scale in prop_oneof![Just(1e-3), Just(1.0), Just(1e6), Just(1e300)],
+            joints in proptest::collection::vec(-10.0f64..10.0, 6),
+            which in 0usize..21,
+        ) {
+            let (_, mut data) = cell(SimConfig::default());
+            for (i, s) in data.samples.iter_mut().enumerate() {
+                for (k, p) in s.points.iter_mut().enumerate() {
+                    let r = &noise[i * 10 + 2 * k..i * 10 + 2 * k + 2];
+                    *p += Vector2::new(r[0], r[1]) * scale * 1e-3;
+                }
+            }
+            data.samples[which].joints_rad = joints;
+            let _ = solve(&data, &MlOptions::default());
+            let _ = solve(&data, &MlOptions { robust: RobustLoss::Huber { k: 2.0 }, ..MlOptions::default() });
+        }
+    }
+}
