@@ -18,7 +18,10 @@ mod server;
 mod world;
 
 pub use server::{MockPtyServer, MockTcpServer};
-pub use world::{FaultScript, MockCounters, MockRobotConfig, MockRobotState};
+pub use world::{
+    FaultScript, MockCounters, MockRobotConfig, MockRobotState, ReceivedMove, RequestHook,
+    MAX_RECORDED_MOVES,
+};
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use tokio::sync::watch;
@@ -69,6 +72,16 @@ impl MockRobot {
     /// Changes the fault script.
     pub fn faults(&self, f: impl FnOnce(&mut FaultScript)) {
         f(&mut self.lock().script);
+    }
+
+    /// Calls `hook` with every well-formed request before the mock acts on it; `None` removes it.
+    pub fn on_request(&self, hook: Option<RequestHook>) {
+        self.lock().hook.0 = hook;
+    }
+
+    /// Every `MOVE` received so far, oldest first.
+    pub fn received_moves(&self) -> Vec<ReceivedMove> {
+        self.lock().received_moves.clone()
     }
 
     pub fn counters(&self) -> MockCounters {

@@ -85,7 +85,12 @@ struct Faults {
     hold: u32,
     garbage_bytes: usize,
     missing: Option<StringId>,
+    refuse: bool,
 }
+
+/// Called with the running trigger count (1-based) when a trigger arrives, before any
+/// scripted fault is applied, so a test can switch faults on at an exact trigger.
+pub type TriggerHook = Box<dyn FnMut(u64) + Send>;
 
 /// The sensor's own state.
 struct Acquisition {
@@ -102,6 +107,7 @@ struct Shared {
     faults: Mutex<Faults>,
     acquisition: Mutex<Acquisition>,
     stats: Mutex<MockSensorStats>,
+    trigger_hook: Mutex<Option<TriggerHook>>,
     /// Bumped to make every open connection close.
     drop_links: watch::Sender<u64>,
 }
@@ -149,6 +155,7 @@ impl MockSensor {
                 last_five: None,
             }),
             stats: Mutex::new(MockSensorStats::default()),
+            trigger_hook: Mutex::new(None),
             drop_links,
             config,
         });
@@ -215,6 +222,18 @@ impl MockSensorFaults {
         lock(&self.0.faults).garbage_bytes = bytes.min(MAX_GARBAGE_BYTES);
     }
 
+    /// Close every new connection at once (a bridge whose sensor is unplugged), or accept
+    /// them again. Call [`Self::drop_link`] as well to cut the open ones.
+    pub fn refuse_connections(&self, refuse: bool) {
+        lock(&self.0.faults).refuse = refuse;
+    }
+
+    /// Calls `hook` on every trigger before the faults are applied; `None` removes it. The
+    /// hook may script faults through a clone of this handle (they apply to that trigger).
+    pub fn on_trigger(&self, hook: Option<TriggerHook>) {
+        *lock(&self.0.trigger_hook) = hook;
+    }
+
     /// Leave string `id` out of every profile and five-point report (`None`: all strings).
     pub fn missing_string(&self, id: Option<StringId>) {
         lock(&self.0.faults).missing = id;
@@ -226,6 +245,10 @@ async fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     loop {
         tokio::select! {
             accepted = listener.accept() => match accepted {
+                Ok((stream, _)) if lock(&shared.faults).refuse => {
+                    lock(&shared.stats).connections += 1;
+                    drop(stream);
+                }
                 Ok((stream, _)) => {
                     lock(&shared.stats).connections += 1;
                     let drop_rx = shared.drop_links.subscribe();
@@ -301,7 +324,20 @@ impl Shared {
     }
 
     fn answer_trigger(&self, trigger_id: u32, reply: ReplyKind) -> Outgoing {
-        lock(&self.stats).triggers += 1;
+        let count = {
+            let mut stats = lock(&self.stats);
+            stats.triggers += 1;
+            stats.triggers
+        };
+        // Taken out while it runs: the hook scripts faults through the same locks.
+        let hook = lock(&self.trigger_hook).take();
+        if let Some(mut hook) = hook {
+            hook(count);
+            let mut slot = lock(&self.trigger_hook);
+            if slot.is_none() {
+                *slot = Some(hook);
+            }
+        }
         let (repeat, corrupt, hold, garbage, missing) = {
             let mut f = lock(&self.faults);
             if f.silent {

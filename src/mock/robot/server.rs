@@ -67,7 +67,14 @@ impl MockRobot {
                     accepted = listener.accept() => {
                         let Ok((stream, _)) = accepted else { continue };
                         let _ = stream.set_nodelay(true);
-                        robot.with_state(|s| s.counters.connections += 1);
+                        let refused = robot.with_state(|s| {
+                            s.counters.connections += 1;
+                            s.script.refuse_links
+                        });
+                        if refused {
+                            drop(stream);
+                            continue;
+                        }
                         links.spawn(serve_link(robot.clone(), stream));
                     }
                     Some(_) = links.join_next(), if !links.is_empty() => {}
@@ -158,9 +165,20 @@ impl MockRobot {
     fn answer(&self, frame: Frame<Request>) -> Answer {
         self.with_state(|s| {
             s.counters.requests += 1;
+            if let Some(mut hook) = s.hook.0.take() {
+                hook(&frame.message, s);
+                // The hook may have installed another one; keep that.
+                if s.hook.0.is_none() {
+                    s.hook.0 = Some(hook);
+                }
+            }
             if s.script.silent {
-                if matches!(frame.message, Request::MoveTo { .. }) {
-                    s.counters.moves_received += 1;
+                if let Request::MoveTo {
+                    speed_pct,
+                    joints_deg,
+                } = &frame.message
+                {
+                    s.record_move(*speed_pct, joints_deg, Instant::now());
                 }
                 return Answer::Nothing;
             }

@@ -62,6 +62,10 @@ pub struct FaultScript {
     pub estop_during_next_move: Option<Duration>,
     /// Moves reach the target area but hunt around it and stay "in motion".
     pub never_settle: bool,
+    /// Close every new link at once, without reading from it (a controller whose program is
+    /// not running, an unplugged cable). TCP only; set it and call `drop_links` to cut the
+    /// current link too.
+    pub refuse_links: bool,
 }
 
 /// What the mock saw, for tests to assert on.
@@ -78,6 +82,33 @@ pub struct MockCounters {
     pub stops: u64,
     /// Lines dropped for bad framing or CRC.
     pub lines_rejected: u64,
+    /// When the last `STOP` arrived (tests measure stop latency against it).
+    pub last_stop_at: Option<Instant>,
+}
+
+/// One `MOVE` as it arrived on the wire, executed or not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReceivedMove {
+    pub at: Instant,
+    pub speed_pct: f64,
+    pub joints_deg: Vec<f64>,
+}
+
+/// The most `MOVE`s [`MockRobotState::received_moves`] keeps (the oldest are dropped).
+pub const MAX_RECORDED_MOVES: usize = 100_000;
+
+/// Called with every well-formed request before the mock acts on it (even when silent), so a
+/// test can switch a fault on at an exact point of a conversation.
+pub type RequestHook = Box<dyn FnMut(&Request, &mut MockRobotState) + Send>;
+
+/// Holds the hook; only says whether one is set when printed.
+#[derive(Default)]
+pub struct HookSlot(pub Option<RequestHook>);
+
+impl std::fmt::Debug for HookSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "hook" } else { "no hook" })
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -141,6 +172,9 @@ pub struct MockRobotState {
     rng: StdRng,
     pub script: FaultScript,
     pub counters: MockCounters,
+    /// Every `MOVE` received, oldest first (capped at [`MAX_RECORDED_MOVES`]).
+    pub received_moves: Vec<ReceivedMove>,
+    pub hook: HookSlot,
 }
 
 impl MockRobotState {
@@ -156,6 +190,8 @@ impl MockRobotState {
             rng: StdRng::seed_from_u64(config.seed),
             script: FaultScript::default(),
             counters: MockCounters::default(),
+            received_moves: Vec::new(),
+            hook: HookSlot::default(),
             config,
         }
     }
@@ -205,6 +241,34 @@ impl MockRobotState {
         }
     }
 
+    /// Makes the robot start hunting where it is now and stay "in motion" until stopped (a
+    /// servo loop that lost its tuning after the move had arrived).
+    pub fn start_hunting(&mut self, now: Instant) {
+        self.advance(now);
+        let here = self.actual_joints_deg_at(now);
+        self.motion = Some(Motion {
+            from_deg: here.clone(),
+            to_deg: here,
+            start: now,
+            duration: Duration::ZERO,
+            estop_at: None,
+            never_settles: true,
+        });
+    }
+
+    /// Records a `MOVE` as received (called for every one, executed or not).
+    pub fn record_move(&mut self, speed_pct: f64, joints_deg: &[f64], now: Instant) {
+        self.counters.moves_received += 1;
+        if self.received_moves.len() >= MAX_RECORDED_MOVES {
+            self.received_moves.remove(0);
+        }
+        self.received_moves.push(ReceivedMove {
+            at: now,
+            speed_pct,
+            joints_deg: joints_deg.to_vec(),
+        });
+    }
+
     /// The controller state at `now` (advances first).
     pub fn state(&mut self, now: Instant) -> ControllerState {
         self.advance(now);
@@ -230,6 +294,7 @@ impl MockRobotState {
             Request::ReadJoints => Reply::Joints(self.actual_joints_deg_at(now)),
             Request::Stop => {
                 self.counters.stops += 1;
+                self.counters.last_stop_at = Some(now);
                 self.halt(now);
                 Reply::Ok
             }
@@ -237,7 +302,7 @@ impl MockRobotState {
                 speed_pct,
                 joints_deg,
             } => {
-                self.counters.moves_received += 1;
+                self.record_move(*speed_pct, joints_deg, now);
                 self.start_move(*speed_pct, joints_deg, now)
             }
         }
