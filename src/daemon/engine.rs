@@ -94,8 +94,9 @@ pub struct Engine<R, S> {
     heartbeat: Arc<AtomicU64>,
 }
 
-/// How often the engine's loop proves it is alive.
-const HEARTBEAT: Duration = Duration::from_millis(500);
+/// How often the engine's loop proves it is alive, ms.
+pub const HEARTBEAT_MS: u64 = 500;
+const HEARTBEAT: Duration = Duration::from_millis(HEARTBEAT_MS);
 
 fn storage(e: StoreError) -> EngineError {
     EngineError::Storage(e.to_string())

@@ -151,8 +151,12 @@ async fn wait_true(mut rx: watch::Receiver<bool>) {
     let _ = rx.wait_for(|v| *v).await;
 }
 
-/// STATUS lines when the device states change; WATCHDOG=1 only while the engine's heartbeat
-/// is fresh, so a wedged engine gets the service restarted by systemd.
+/// How long the engine's heartbeat stays fresh: three of its beats. A wedged engine stops the
+/// pings after this, so `WatchdogSec=` should be well above it (a few seconds).
+const HEARTBEAT_STALE: Duration = Duration::from_millis(3 * super::engine::HEARTBEAT_MS);
+
+/// STATUS lines when the device states change; WATCHDOG=1 at half the watchdog interval, but
+/// only while the engine's heartbeat is fresh, so a wedged engine gets the service restarted.
 async fn watchdog_and_status(handle: EngineHandle, heartbeat: Arc<AtomicU64>) {
     let mut watchdog_usec = 0u64;
     let enabled = sd_notify::watchdog_enabled(false, &mut watchdog_usec);
@@ -164,6 +168,7 @@ async fn watchdog_and_status(handle: EngineHandle, heartbeat: Arc<AtomicU64>) {
     let mut tick = tokio::time::interval(period);
     let mut last_status = String::new();
     let mut last_beat = heartbeat.load(Ordering::Relaxed);
+    let mut last_change = tokio::time::Instant::now();
     loop {
         tick.tick().await;
         let s = handle.status();
@@ -183,11 +188,16 @@ async fn watchdog_and_status(handle: EngineHandle, heartbeat: Arc<AtomicU64>) {
             notify(&[sd_notify::NotifyState::Status(&line)]);
             last_status = line;
         }
+        // The engine beats every HEARTBEAT; the ping period may be shorter than that, so a
+        // beat counts as fresh for a few periods rather than "changed since the last ping".
         let beat = heartbeat.load(Ordering::Relaxed);
-        if enabled && beat != last_beat {
+        if beat != last_beat {
+            last_beat = beat;
+            last_change = tokio::time::Instant::now();
+        }
+        if enabled && last_change.elapsed() <= HEARTBEAT_STALE {
             notify(&[sd_notify::NotifyState::Watchdog]);
         }
-        last_beat = beat;
     }
 }
 
