@@ -24,8 +24,8 @@ use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, La
 use crate::core::jig::FivePoints;
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::profile::{extract_five_points, label_reported_points};
-use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController};
-use crate::devices::sensor::{LineSensor, Measurement};
+use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController, RobotError};
+use crate::devices::sensor::{LineSensor, Measurement, SensorError};
 use crate::format::dataset::Dataset;
 use serde_json::{json, Value};
 use std::future::Future;
@@ -82,14 +82,66 @@ impl Current {
     }
 }
 
+/// What `status` says about each device, from the outcome of the last call the engine made:
+/// `connected`, `reconnecting` (the last call failed and the next one reopens the link) or
+/// `error: <why the last call failed>`.
+#[derive(Debug, Clone, PartialEq)]
+struct Health {
+    robot: String,
+    sensor: String,
+}
+
+const CONNECTED: &str = "connected";
+const RECONNECTING: &str = "reconnecting";
+
+impl Health {
+    /// Notes the outcome of a robot call; a failure becomes a reason naming the robot.
+    fn robot<T>(&mut self, outcome: Result<T, RobotError>) -> Result<T, String> {
+        match outcome {
+            Ok(v) => {
+                self.robot = CONNECTED.into();
+                Ok(v)
+            }
+            Err(e) => {
+                self.robot = format!("error: {e}");
+                Err(format!("robot: {e}"))
+            }
+        }
+    }
+
+    /// Notes the outcome of a sensor call; a failure becomes a reason naming the sensor.
+    fn sensor<T>(&mut self, outcome: Result<T, SensorError>) -> Result<T, String> {
+        match outcome {
+            Ok(v) => {
+                self.sensor = CONNECTED.into();
+                Ok(v)
+            }
+            Err(e) => {
+                self.sensor = format!("error: {e}");
+                Err(format!("sensor: {e}"))
+            }
+        }
+    }
+
+    /// The operator resumes: devices in error get another chance.
+    fn retrying(&mut self) {
+        for status in [&mut self.robot, &mut self.sensor] {
+            if status.starts_with("error") {
+                *status = RECONNECTING.into();
+            }
+        }
+    }
+}
+
 pub struct Engine<R, S> {
     settings: Arc<Settings>,
     config_text: String,
     store: Store,
     devices: Devices<R, S>,
     current: Option<Current>,
-    robot_status: String,
-    sensor_status: String,
+    health: Health,
+    /// The device states last announced with an `Event::Device`.
+    announced: Health,
     /// Bumped while the loop is alive; the service pings systemd's watchdog only when it moves.
     heartbeat: Arc<AtomicU64>,
 }
@@ -117,8 +169,14 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             store,
             devices,
             current: None,
-            robot_status: "not checked".into(),
-            sensor_status: "not checked".into(),
+            health: Health {
+                robot: "not checked".into(),
+                sensor: "not checked".into(),
+            },
+            announced: Health {
+                robot: "not checked".into(),
+                sensor: "not checked".into(),
+            },
             heartbeat: Arc::new(AtomicU64::new(0)),
         };
         if let Some(id) = engine.store.campaign_ids()?.pop() {
@@ -170,14 +228,22 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 
     fn status(&self) -> Status {
         Status {
-            robot: self.robot_status.clone(),
-            sensor: self.sensor_status.clone(),
+            robot: self.health.robot.clone(),
+            sensor: self.health.sensor.clone(),
             campaign: self.current.as_ref().map(|c| c.status()),
             active_calibration: self.store.active().ok().flatten().map(|c| c.id),
         }
     }
 
-    fn publish(&self, inbox: &EngineInbox) {
+    /// Publishes the status, and an `Event::Device` when a device's state changed.
+    fn publish(&mut self, inbox: &EngineInbox) {
+        if self.health != self.announced {
+            self.announced = self.health.clone();
+            let _ = inbox.events.send(Event::Device {
+                robot: self.health.robot.clone(),
+                sensor: self.health.sensor.clone(),
+            });
+        }
         let _ = inbox.status.send(self.status());
     }
 
@@ -196,7 +262,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 tokio::select! {
                     biased;
                     _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
-                    done = self.work(&mut inbox) => if done { continue },
+                    _ = self.work(&mut inbox) => {}
                 }
             } else {
                 tokio::select! {
@@ -233,35 +299,39 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 
     /// One unit of campaign work (a preflight, one pose, an identification), raced against
     /// the command queue. Returns when the unit is done or an abort cancelled it.
-    async fn work(&mut self, inbox: &mut EngineInbox) -> bool {
+    async fn work(&mut self, inbox: &mut EngineInbox) {
         let Some(cur) = self.current.as_mut() else {
-            return true;
+            return;
         };
         let passive = Passive {
             store: &self.store,
             heartbeat: &self.heartbeat,
             status: Status {
-                robot: self.robot_status.clone(),
-                sensor: self.sensor_status.clone(),
+                robot: self.health.robot.clone(),
+                sensor: self.health.sensor.clone(),
                 campaign: Some(cur.status()),
                 active_calibration: self.store.active().ok().flatten().map(|c| c.id),
             },
         };
         let settings = self.settings.clone();
         let events = inbox.events.clone();
+        let health = &mut self.health;
         let outcome = match cur.record.phase {
             Phase::Preflight => {
-                race(
-                    preflight(&mut self.devices, &settings, cur),
-                    &mut inbox.commands,
-                    &passive,
-                )
-                .await
+                let step = preflight(&mut self.devices, health, &settings, cur);
+                race(step, &mut inbox.commands, &passive).await
             }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
-                    let step =
-                        measure_pose(&mut self.devices, &settings, &self.store, cur, k, &events);
+                    let step = measure_pose(
+                        &mut self.devices,
+                        health,
+                        &settings,
+                        &self.store,
+                        cur,
+                        k,
+                        &events,
+                    );
                     race(step, &mut inbox.commands, &passive).await
                 }
                 None => Raced::Done(Ok(end_of_placement(cur))),
@@ -270,7 +340,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let job = identify_job(settings.clone(), self.store.dataset_path(&cur.record.id));
                 race(job, &mut inbox.commands, &passive).await
             }
-            _ => return true,
+            _ => return,
         };
         match outcome {
             Raced::Done(Ok(next)) => self.apply(next, &inbox.events),
@@ -283,17 +353,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Some("aborted by the operator".into()),
                     &inbox.events,
                 );
-                let _ = req.reply.send(match stop {
-                    Ok(()) => Ok(json!({"aborted": true, "stop_sent": true})),
-                    Err(e) => Ok(
-                        json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()}),
-                    ),
-                });
+                let _ = req.reply.send(Ok(abort_reply(&stop)));
             }
             Raced::Closed => {}
         }
         self.publish(inbox);
-        true
     }
 
     /// Applies the result of a unit of work.
@@ -410,6 +474,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 } else {
                     Phase::Measuring
                 };
+                self.health.retrying();
                 self.transition(next, None, events);
                 Ok(json!({"phase": next}))
             }
@@ -423,7 +488,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Some(format!("aborted by the operator while {}", phase_name(p))),
                     events,
                 );
-                Ok(json!({"aborted": true, "stop_sent": stop.is_ok()}))
+                Ok(abort_reply(&stop))
             }
             Command::Accept => {
                 let cur = self.expect_phase(&[Phase::AwaitingDecision])?;
@@ -473,7 +538,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.store.save_taught(&taught).map_err(storage)?;
                 Ok(json!({"placement": placement, "joints_deg": joints}))
             }
-            Command::Verify => self.verify(inbox).await,
+            Command::Verify => self.verify().await,
         }
     }
 
@@ -518,7 +583,22 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 
     /// Measures the first poses of the current placement and reports how well the active
     /// calibration makes the jig stand still.
-    async fn verify(&mut self, inbox: &EngineInbox) -> Result<Value, EngineError> {
+    async fn verify(&mut self) -> Result<Value, EngineError> {
+        let (calibration, t_flange_sensor, poses) = self.verify_plan()?;
+        let spread = verify_job(
+            &mut self.devices,
+            &mut self.health,
+            &self.settings,
+            &poses,
+            &t_flange_sensor,
+        )
+        .await?;
+        Ok(json!({"calibration": calibration, "poses": poses.len(), "max_deviation_mm": spread}))
+    }
+
+    /// What verify measures: the active calibration and the first three poses of the current
+    /// placement of the default campaign.
+    fn verify_plan(&self) -> Result<(String, Iso3, Vec<Vec<f64>>), EngineError> {
         if let Some(p) = self
             .current
             .as_ref()
@@ -540,33 +620,60 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             .current
             .as_ref()
             .map_or(0, |c| c.record.placement.min(plan.len().saturating_sub(1)));
-        let poses: Vec<Vec<f64>> = plan[placement].poses_deg.iter().take(3).cloned().collect();
-        let t_flange_sensor = active.t_flange_sensor.to_isometry();
-        let mut origins = Vec::new();
-        for q in &poses {
-            let (joints, points) = move_and_measure(&mut self.devices, &self.settings, q)
-                .await
-                .map_err(EngineError::Device)?;
-            let (t_sensor_jig, _) = gate(&self.settings, &points).map_err(EngineError::Device)?;
-            let t_base_flange = self
-                .settings
-                .robot_nominal
-                .t_base_flange(&joints.iter().map(|v| v.to_radians()).collect::<Vec<_>>())
-                .map_err(|e| EngineError::Device(e.to_string()))?;
-            origins.push(
-                (t_base_flange * t_flange_sensor * t_sensor_jig)
-                    .translation
-                    .vector,
-            );
-        }
-        let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
-        let spread = origins
-            .iter()
-            .map(|o| (o - mean).norm())
-            .fold(0.0, f64::max);
-        let _ = inbox;
-        Ok(json!({"calibration": active.id, "poses": poses.len(), "max_deviation_mm": spread}))
+        let poses = plan
+            .get(placement)
+            .map(|p| p.poses_deg.iter().take(3).cloned().collect())
+            .unwrap_or_default();
+        Ok((active.id, active.t_flange_sensor.to_isometry(), poses))
     }
+}
+
+/// The answer to `abort`: whether the STOP reached the controller.
+fn abort_reply(stop: &Result<(), RobotError>) -> Value {
+    match stop {
+        Ok(()) => json!({"aborted": true, "stop_sent": true}),
+        Err(e) => json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()}),
+    }
+}
+
+/// Verify's measurements: the spread of the jig origin in the base frame, mm.
+async fn verify_job<R: RobotController, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    settings: &Settings,
+    poses: &[Vec<f64>],
+    t_flange_sensor: &Iso3,
+) -> Result<f64, EngineError> {
+    let mut origins = Vec::new();
+    for q in poses {
+        let state = health
+            .robot(devices.robot.state().await)
+            .map_err(EngineError::Device)?;
+        if let Some(problem) = state_problem(&state) {
+            return Err(EngineError::Device(problem));
+        }
+        let joints = move_to_pose(devices, health, settings, q)
+            .await
+            .map_err(EngineError::Device)?;
+        let points = read_five_points(devices, health, settings)
+            .await
+            .map_err(EngineError::Device)?;
+        let (t_sensor_jig, _) = gate(settings, &points).map_err(EngineError::Device)?;
+        let t_base_flange = settings
+            .robot_nominal
+            .t_base_flange(&joints.iter().map(|v| v.to_radians()).collect::<Vec<_>>())
+            .map_err(|e| EngineError::Device(e.to_string()))?;
+        origins.push(
+            (t_base_flange * t_flange_sensor * t_sensor_jig)
+                .translation
+                .vector,
+        );
+    }
+    let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
+    Ok(origins
+        .iter()
+        .map(|o| (o - mean).norm())
+        .fold(0.0, f64::max))
 }
 
 /// What the engine can answer while a unit of work runs.
@@ -691,18 +798,18 @@ fn calibration_record(
     })
 }
 
-/// Device state before the first move: reachable, servo on, no e-stop, no fault; every planned
-/// pose inside the limits. The first pose's measurement then proves the jig is in view.
+/// Device state before the first move: reachable, servo on, no e-stop, no fault; the sensor
+/// answers; every planned pose inside the limits. The first pose's measurement then proves the
+/// jig is in view.
 async fn preflight<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     cur: &mut Current,
 ) -> Result<Next, String> {
-    let identity = devices
-        .robot
-        .identify()
-        .await
-        .map_err(|e| format!("preflight: robot controller: {e}"))?;
+    let identity = health
+        .robot(devices.robot.identify().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     if identity.axis_count != settings.robot_nominal.joint_count() {
         return Ok(Next::Phase(
             Phase::Failed,
@@ -713,19 +820,15 @@ async fn preflight<R: RobotController, S: LineSensor>(
             )),
         ));
     }
-    let state = devices
-        .robot
-        .state()
-        .await
-        .map_err(|e| format!("preflight: robot state: {e}"))?;
+    let state = health
+        .robot(devices.robot.state().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     if let Some(problem) = state_problem(&state) {
         return Err(format!("preflight: {problem}"));
     }
-    devices
-        .sensor
-        .ping()
-        .await
-        .map_err(|e| format!("preflight: sensor: {e}"))?;
+    health
+        .sensor(devices.sensor.ping().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     let limits = robot_limits(settings);
     for (p, placement) in cur.record.plan.iter().enumerate() {
         for (k, q) in placement.poses_deg.iter().enumerate() {
@@ -767,48 +870,36 @@ fn robot_limits(settings: &Settings) -> RobotLimits {
     }
 }
 
-/// Moves to `q_deg`, waits until settled, reads the joints and triggers the sensor.
-async fn move_and_measure<R: RobotController, S: LineSensor>(
+/// Moves to `q_deg`, waits until settled, reads the joints.
+async fn move_to_pose<R: RobotController, S>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     q_deg: &[f64],
-) -> Result<(Vec<f64>, Result<FivePoints, String>), String> {
+) -> Result<Vec<f64>, String> {
     let target = MoveTarget {
         joints_deg: q_deg.to_vec(),
         speed_pct: settings.speed_percent,
     };
-    devices
-        .robot
-        .move_and_settle(&target)
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
-    let joints = devices
-        .robot
-        .read_joints()
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
-    let points = read_five_points(devices, settings).await;
-    Ok((joints, points))
+    health.robot(devices.robot.move_and_settle(&target).await)?;
+    health.robot(devices.robot.read_joints().await)
 }
 
-/// One trigger, extracted to five points. A device failure is an `Err` of the outer
-/// function in the caller; a measurement that fails the extraction is `Err` here (retaken).
+/// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
+/// pauses); the inner one a measurement that fails the extraction (it is retaken).
 async fn read_five_points<R, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
-) -> Result<FivePoints, String> {
-    let reading = devices
-        .sensor
-        .trigger()
-        .await
-        .map_err(|e| format!("sensor: {e}"))?;
+) -> Result<Result<FivePoints, String>, String> {
+    let reading = health.sensor(devices.sensor.trigger().await)?;
     let extraction = match &reading {
         Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
         Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
     };
-    extraction
+    Ok(extraction
         .map(|e| e.points)
-        .map_err(|e| format!("profile {}: {e}", reading.frame_counter()))
+        .map_err(|e| format!("profile {}: {e}", reading.frame_counter())))
 }
 
 /// The quality gate: a jig pose from the five points whose two `h1` agree.
@@ -840,9 +931,12 @@ fn mirror(p: &FivePoints) -> FivePoints {
     m
 }
 
-/// Measures pose `k` of the current placement: retakes up to the configured count, then skips.
+/// Measures pose `k` of the current placement: retakes up to the configured count, then
+/// skips. Refuses to move unless the controller's state has just
+/// been read and allows motion.
 async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     store: &Store,
     cur: &mut Current,
@@ -852,20 +946,19 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();
-    let state = devices
-        .robot
-        .state()
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
+    let at = |e: String| format!("pose {id}: {e}");
+    let state = health.robot(devices.robot.state().await).map_err(at)?;
     if let Some(problem) = state_problem(&state) {
-        return Err(problem);
+        return Err(at(problem));
     }
-    let (joints_deg, mut points) = move_and_measure(devices, settings, &q).await?;
+    let joints_deg = move_to_pose(devices, health, settings, &q)
+        .await
+        .map_err(at)?;
     let mut last_reason = String::new();
-    for attempt in 0..=settings.raw.campaign.retakes {
-        if attempt > 0 {
-            points = read_five_points(devices, settings).await;
-        }
+    for _attempt in 0..=settings.raw.campaign.retakes {
+        let points = read_five_points(devices, health, settings)
+            .await
+            .map_err(at)?;
         match gate(settings, &points) {
             Ok((_, labelled)) => {
                 let sample = Sample {
