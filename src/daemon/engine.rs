@@ -870,7 +870,22 @@ fn robot_limits(settings: &Settings) -> RobotLimits {
     }
 }
 
-/// Moves to `q_deg`, waits until settled, reads the joints.
+/// Whether the robot may still be moving after a failed move: the MOVE may have arrived and
+/// the link went quiet. (A refused or limit-checked move never started; a settle deadline or
+/// a fault during the move already sent STOP.)
+fn may_still_move(e: &RobotError) -> bool {
+    matches!(
+        e,
+        RobotError::MoveUnconfirmed { .. }
+            | RobotError::Timeout { .. }
+            | RobotError::Disconnected { .. }
+            | RobotError::Connect { .. }
+    )
+}
+
+/// Moves to `q_deg`, waits until settled, reads the joints. If the move failed in a way that
+/// leaves the robot possibly moving with nobody watching, a STOP is attempted (never the move
+/// again) and its outcome added to the reason.
 async fn move_to_pose<R: RobotController, S>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
@@ -881,7 +896,18 @@ async fn move_to_pose<R: RobotController, S>(
         joints_deg: q_deg.to_vec(),
         speed_pct: settings.speed_percent,
     };
-    health.robot(devices.robot.move_and_settle(&target).await)?;
+    let moved = devices.robot.move_and_settle(&target).await;
+    if let Err(e) = &moved {
+        if may_still_move(e) {
+            let stop = match devices.robot.stop().await {
+                Ok(()) => "STOP was sent".to_string(),
+                Err(s) => format!("STOP could not be delivered: {s}"),
+            };
+            let reason = health.robot(moved).err().unwrap_or_default();
+            return Err(format!("{reason}; {stop}"));
+        }
+    }
+    health.robot(moved)?;
     health.robot(devices.robot.read_joints().await)
 }
 
