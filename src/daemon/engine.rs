@@ -469,10 +469,14 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Command::Resume => {
                 let cur = self.expect_phase(&[Phase::Paused, Phase::Interrupted])?;
-                let next = if cur.dataset.data.samples.is_empty() {
-                    Phase::Preflight
+                // The controller's state is unknown after a fault or a restart: check it all
+                // again (preflight) before anything moves. Only a campaign with nothing left
+                // to measure goes straight back to its identification.
+                let last = cur.record.placement + 1 >= cur.record.plan.len();
+                let next = if last && cur.next_pose().is_none() {
+                    Phase::Identifying
                 } else {
-                    Phase::Measuring
+                    Phase::Preflight
                 };
                 self.health.retrying();
                 self.transition(next, None, events);
@@ -798,9 +802,9 @@ fn calibration_record(
     })
 }
 
-/// Device state before the first move: reachable, servo on, no e-stop, no fault; the sensor
-/// answers; every planned pose inside the limits. The first pose's measurement then proves the
-/// jig is in view.
+/// Device state before the first move, and again on every resume: reachable, servo on, no
+/// e-stop, no fault, not moving; the sensor answers; every planned pose inside the limits.
+/// The first pose's measurement then proves the jig is in view.
 async fn preflight<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
@@ -825,6 +829,11 @@ async fn preflight<R: RobotController, S: LineSensor>(
         .map_err(|e| format!("preflight: {e}"))?;
     if let Some(problem) = state_problem(&state) {
         return Err(format!("preflight: {problem}"));
+    }
+    if state.in_motion {
+        return Err(
+            "preflight: the robot is still moving (wait until it stops, then resume)".into(),
+        );
     }
     health
         .sensor(devices.sensor.ping().await)
