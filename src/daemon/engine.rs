@@ -261,37 +261,65 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             if busy {
                 tokio::select! {
                     biased;
-                    _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
+                    _ = &mut shutdown => {
+                        // The step was dropped mid-way: the robot may be moving.
+                        let moving = matches!(phase, Some(Phase::Preflight | Phase::Measuring));
+                        self.shut_down(&inbox, moving).await;
+                        return;
+                    }
                     _ = self.work(&mut inbox) => {}
                 }
-            } else {
+                continue;
+            }
+            let req = tokio::select! {
+                biased;
+                _ = &mut shutdown => { self.shut_down(&inbox, false).await; return; }
+                _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); continue; }
+                req = inbox.commands.recv() => req,
+            };
+            let Some(req) = req else {
+                self.shut_down(&inbox, false).await;
+                return;
+            };
+            if matches!(req.command, Command::Verify) {
+                // Verify moves the robot: raced like campaign work, so abort and SIGTERM stop it.
                 tokio::select! {
                     biased;
-                    _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
-                    _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); }
-                    req = inbox.commands.recv() => match req {
-                        Some(req) => self.handle(req, &inbox).await,
-                        None => { self.shut_down(&inbox).await; return; }
-                    },
+                    _ = &mut shutdown => { self.shut_down(&inbox, true).await; return; }
+                    _ = self.verify(req, &mut inbox) => {}
                 }
+            } else {
+                self.handle(req, &inbox).await;
             }
         }
     }
 
-    async fn shut_down(&mut self, inbox: &EngineInbox) {
-        if let Some(c) = &self.current {
-            if matches!(c.record.phase, Phase::Preflight | Phase::Measuring) {
-                let _ = self.devices.robot.stop().await;
-            }
-        }
+    /// SIGTERM: STOP if the robot may be moving, then persist the campaign as interrupted.
+    async fn shut_down(&mut self, inbox: &EngineInbox, stop_motion: bool) {
+        let stop = if stop_motion {
+            Some(match self.devices.robot.stop().await {
+                Ok(()) => "STOP was sent".to_string(),
+                Err(e) => format!("STOP could not be delivered: {e}"),
+            })
+        } else {
+            None
+        };
         if let Some(c) = self.current.as_mut() {
+            let was = c.record.phase;
             if matches!(
-                c.record.phase,
+                was,
                 Phase::Preflight | Phase::Measuring | Phase::Identifying
             ) {
                 c.record.phase = Phase::Interrupted;
-                c.record.reason = Some("the daemon was stopped".into());
-                let _ = self.store.save_record(&c.record);
+                c.record.reason = Some(format!(
+                    "the daemon was stopped while the campaign was {}{}; {} samples are on disk",
+                    phase_name(was),
+                    stop.map(|s| format!(" ({s})")).unwrap_or_default(),
+                    c.dataset.data.samples.len()
+                ));
+                if let Err(e) = self.store.save_record(&c.record) {
+                    tracing::error!("cannot persist the interrupted campaign: {e}");
+                }
             }
         }
         self.publish(inbox);
@@ -542,7 +570,12 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.store.save_taught(&taught).map_err(storage)?;
                 Ok(json!({"placement": placement, "joints_deg": joints}))
             }
-            Command::Verify => self.verify().await,
+            Command::Verify => {
+                // `run` hands verify to `Engine::verify`, which races it against abort.
+                Err(EngineError::Invalid(
+                    "verify is handled by the engine loop".into(),
+                ))
+            }
         }
     }
 
@@ -586,18 +619,44 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     }
 
     /// Measures the first poses of the current placement and reports how well the active
-    /// calibration makes the jig stand still.
-    async fn verify(&mut self) -> Result<Value, EngineError> {
-        let (calibration, t_flange_sensor, poses) = self.verify_plan()?;
-        let spread = verify_job(
+    /// calibration makes the jig stand still. Raced against the command queue like campaign
+    /// work: `abort` drops it at once and sends STOP (a campaign, if any, is left as it was).
+    async fn verify(&mut self, req: Request, inbox: &mut EngineInbox) {
+        let (calibration, t_flange_sensor, poses) = match self.verify_plan() {
+            Ok(plan) => plan,
+            Err(e) => {
+                let _ = req.reply.send(Err(e));
+                return;
+            }
+        };
+        let passive = Passive {
+            store: &self.store,
+            heartbeat: &self.heartbeat,
+            status: self.status(),
+        };
+        let job = verify_job(
             &mut self.devices,
             &mut self.health,
             &self.settings,
             &poses,
             &t_flange_sensor,
-        )
-        .await?;
-        Ok(json!({"calibration": calibration, "poses": poses.len(), "max_deviation_mm": spread}))
+        );
+        match race(job, &mut inbox.commands, &passive).await {
+            Raced::Done(outcome) => {
+                let _ = req.reply.send(outcome.map(|spread| {
+                    json!({"calibration": calibration, "poses": poses.len(), "max_deviation_mm": spread})
+                }));
+            }
+            Raced::Abort(abort) => {
+                let stop = self.devices.robot.stop().await;
+                let _ = req.reply.send(Err(EngineError::WrongPhase(
+                    "verify was aborted by the operator".into(),
+                )));
+                let _ = abort.reply.send(Ok(abort_reply(&stop)));
+            }
+            Raced::Closed => {}
+        }
+        self.publish(inbox);
     }
 
     /// What verify measures: the active calibration and the first three poses of the current
