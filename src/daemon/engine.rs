@@ -1025,8 +1025,8 @@ fn mirror(p: &FivePoints) -> FivePoints {
     m
 }
 
-/// Measures pose `k` of the current placement: retakes up to the configured count, then
-/// skips. Refuses to move unless the controller's state has just
+/// Measures pose `k` of the current placement: retakes up to the configured count, then skips
+/// or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
 /// been read and allows motion.
 async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
@@ -1081,13 +1081,11 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
             Err(reason) => last_reason = reason,
         }
     }
-    if p == 0 && cur.dataset.data.samples.is_empty() && k == 0 {
-        return Ok(Next::Phase(
-            Phase::Failed,
-            Some(format!(
-                "preflight: the first pose does not see the jig: {last_reason}"
-            )),
-        ));
+    if let Some(pause) = gate_failure(cur, k, &last_reason) {
+        store
+            .save_record(&cur.record)
+            .map_err(|e| format!("{pause}; cannot persist the campaign: {e}"))?;
+        return Ok(Next::Phase(Phase::Paused, Some(pause)));
     }
     let skipped = SkippedPose {
         id: id.clone(),
@@ -1103,6 +1101,45 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
         reason: last_reason,
     });
     Ok(Next::Stay)
+}
+
+/// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern
+/// that points at the cell pauses the campaign for the operator: the first pose of a placement
+/// (is the jig in place?) or a second pose in a row (is a string broken, the sensor dirty?).
+/// The pose before is then withdrawn from the skipped list so both are retaken on resume.
+/// Each pose pauses a campaign at most once: if it fails again after the operator has looked,
+/// it is skipped. Returns the pause reason, with the record updated.
+fn gate_failure(cur: &mut Current, k: usize, reason: &str) -> Option<String> {
+    let p = cur.record.placement;
+    let id = cur.record.sample_id(p, k);
+    if cur.record.gate_paused.contains(&id) {
+        return None;
+    }
+    let name = cur.record.plan[p].name.clone();
+    let placement_seen = cur.dataset.data.samples.iter().any(|s| s.placement == p);
+    let previous = (k > 0)
+        .then(|| cur.record.sample_id(p, k - 1))
+        .filter(|prev| {
+            !cur.record.gate_paused.contains(prev)
+                && cur.record.skipped.iter().any(|s| &s.id == prev)
+        });
+    let why = match (&previous, placement_seen) {
+        (_, false) => format!(
+            "pose {id}: the first pose of placement {name} does not see the jig ({reason}); \
+             check the jig and the sensor, then resume"
+        ),
+        (Some(prev), true) => format!(
+            "poses {prev} and {id} failed the quality gate in a row ({reason}); check the jig \
+             and the sensor, then resume (both are retaken)"
+        ),
+        (None, true) => return None,
+    };
+    if let Some(prev) = previous {
+        cur.record.skipped.retain(|s| s.id != prev);
+        cur.record.gate_paused.push(prev);
+    }
+    cur.record.gate_paused.push(id);
+    Some(why)
 }
 
 /// The current placement has no pose left: wait for the jig, or identify.

@@ -38,6 +38,10 @@ pub struct CampaignRecord {
     pub plan: Vec<PlannedPlacement>,
     /// Poses given up after their retakes (sample id and reason).
     pub skipped: Vec<SkippedPose>,
+    /// Poses that already paused the campaign for failing the quality gate: if they fail again
+    /// after the operator resumed, they are skipped, not paused on (sample ids).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gate_paused: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -209,6 +213,7 @@ impl Store {
             placement: 0,
             plan,
             skipped: Vec::new(),
+            gate_paused: Vec::new(),
         };
         self.save_record(&record)?;
         Ok(record)
