@@ -434,9 +434,13 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Ok(()) => (phase, reason),
             Err(e) => {
                 // The state directory refused the write: keep going in memory as paused, so
-                // nothing moves until an operator has looked.
+                // nothing moves until an operator has looked. The reason keeps what happened.
                 cur.record.phase = Phase::Paused;
-                cur.record.reason = Some(format!("cannot persist the campaign: {e}"));
+                let cannot = format!("cannot persist the campaign: {e}");
+                cur.record.reason = Some(match reason {
+                    Some(r) => format!("{r}; {cannot}"),
+                    None => cannot,
+                });
                 (Phase::Paused, cur.record.reason.clone())
             }
         };
