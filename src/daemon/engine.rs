@@ -226,7 +226,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.heartbeat.clone()
     }
 
-    fn status(&self) -> Status {
+    /// The status `status` answers with (the service publishes it before READY, so the
+    /// operator port never shows an empty status).
+    pub fn status(&self) -> Status {
         Status {
             robot: self.health.robot.clone(),
             sensor: self.health.sensor.clone(),

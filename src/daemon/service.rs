@@ -114,6 +114,8 @@ pub async fn run_on(
         Devices { robot, sensor },
     )?;
     let heartbeat = engine.heartbeat();
+    // Before anything can connect: the campaign found on disk shows at once.
+    inbox.status.send_replace(engine.status());
     let engine_task = tokio::spawn(engine.run(inbox, wait_true(shutdown.clone())));
     let server = tokio::spawn(operator::serve(
         listener,
