@@ -151,6 +151,16 @@ impl MockCell {
             .map(|p| p + 1)
     }
 
+    /// Puts the jig at `placement` (0-based), e.g. back at the first one for a new campaign.
+    /// `false` (and nothing changes) when there is no such placement.
+    pub fn move_jig_to(&self, placement: usize) -> bool {
+        let ok = placement < self.world.truth.placements.len();
+        if ok {
+            self.placement.store(placement, Ordering::SeqCst);
+        }
+        ok
+    }
+
     /// The ground truth a calibration should find.
     pub fn truth(&self) -> TruthFile {
         self.world.truth_file()

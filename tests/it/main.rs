@@ -1,4 +1,6 @@
 //! The one integration-test binary; each module covers one area.
+mod daemon_e2e;
+mod daemon_harness;
 mod dataset_doc;
 mod five_point_sim;
 mod ml_cli;
@@ -6,6 +8,7 @@ mod ml_coverage;
 mod ml_validation;
 mod ml_vs_seed;
 mod operator;
+mod power_loss;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;

@@ -1,0 +1,560 @@
+//! The daemon end to end over real sockets against the mock cell: full campaigns over TCP and
+//! over a pseudo-terminal serial link, operator mistakes mid-campaign, abort mid-move,
+//! accept/rollback history, SIGTERM mid-move, systemd notifications, the example
+//! configuration and `scpcal demo`.
+
+use super::daemon_harness::*;
+use scpcal::daemon::api::{Command, Phase};
+use scpcal::daemon::operator::ClientError;
+use serde_json::Value;
+use std::collections::BTreeSet;
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+
+/// Runs the default campaign to the decision, checks the disk, the result against the mock's
+/// ground truth, and accepts it. Returns the campaign id.
+async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &Daemon) -> String {
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    assert_eq!(
+        cell.robot.counters().moves_received,
+        0,
+        "nothing moves before start"
+    );
+    let before = status(&mut control).await;
+    assert_eq!(before.campaign, None);
+    let started = control
+        .call(Command::Start { campaign: None })
+        .await
+        .unwrap();
+    let id = started["campaign"].as_str().unwrap().to_string();
+    assert_eq!(drive(&mut events, &mut control, cell).await, End::Decision);
+
+    let now = status(&mut control).await;
+    assert_eq!(
+        (now.robot.as_str(), now.sensor.as_str()),
+        ("connected", "connected")
+    );
+    let campaign = now.campaign.expect("a campaign");
+    assert_eq!(campaign.phase, Phase::AwaitingDecision);
+    let (record, dataset) = on_disk(&daemon.state_dir, &id);
+    let saved: BTreeSet<String> = events.saved.iter().cloned().collect();
+    assert_eq!(
+        sample_ids(&dataset),
+        saved,
+        "disk holds exactly what was reported"
+    );
+    assert_eq!(
+        saved.len() + record.skipped.len(),
+        21,
+        "every pose measured or skipped"
+    );
+    assert!(saved.len() >= 18, "few skips: {:?}", record.skipped);
+
+    let result = control
+        .call(Command::Result { campaign: None })
+        .await
+        .unwrap();
+    let found = result_sensor(&result);
+    let truth = cell.truth().sensor;
+    let d_pos =
+        ((found.x - truth.x).powi(2) + (found.y - truth.y).powi(2) + (found.z - truth.z).powi(2))
+            .sqrt();
+    assert!(
+        d_pos < 1.0,
+        "SCP origin off by {d_pos} mm: {found:?} vs {truth:?}"
+    );
+    for (f, t) in [
+        (found.rx, truth.rx),
+        (found.ry, truth.ry),
+        (found.rz, truth.rz),
+    ] {
+        assert!((f - t).abs() < 0.2, "{found:?} vs {truth:?}");
+    }
+    let accepted = control.call(Command::Accept).await.unwrap();
+    let history = control.call(Command::History).await.unwrap();
+    assert_eq!(history["active"], accepted["calibration"]);
+    id
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_campaign_over_tcp_finds_the_true_sensor_pose() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    full_campaign(&cell, &daemon).await;
+    daemon.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_campaign_over_a_pseudo_terminal_serial_link() {
+    let cell = start_cell(3000.0, true).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Pty)).await;
+    full_campaign(&cell, &daemon).await;
+    assert_eq!(
+        cell.robot.counters().connections,
+        1,
+        "only the pty link served the robot protocol"
+    );
+    daemon.stop().await;
+}
+
+/// One raw request line and its reply, parsed.
+async fn raw_exchange(
+    reader: &mut BufReader<tokio::net::tcp::OwnedReadHalf>,
+    writer: &mut tokio::net::tcp::OwnedWriteHalf,
+    line: &[u8],
+) -> Value {
+    writer.write_all(line).await.unwrap();
+    writer.write_all(b"\n").await.unwrap();
+    let mut reply = String::new();
+    tokio::time::timeout(PATIENCE, reader.read_line(&mut reply))
+        .await
+        .expect("a reply in time")
+        .unwrap();
+    serde_json::from_str(&reply).unwrap_or_else(|e| panic!("reply {reply:?}: {e}"))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
+    // Slow motion, so that the mistakes all arrive while the robot moves to the second pose.
+    let cell = start_cell(100.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap();
+    events.samples(1).await;
+    let moves = cell.robot.counters().moves_received;
+
+    let stream = tokio::net::TcpStream::connect(daemon.addr).await.unwrap();
+    let (read, mut write) = stream.into_split();
+    let mut read = BufReader::new(read);
+    let cases: &[(&[u8], &str)] = &[
+        (b"status", "bad_json"),
+        (b"[\"status\"]", "bad_request"),
+        (b"{\"id\": 1, \"cmd\": \"fly\"}", "unknown_command"),
+        (b"{\"id\": 2, \"cmd\": \"teach\"}", "bad_request"),
+        (
+            b"{\"id\": 3, \"cmd\": \"start\", \"speed\": 100}",
+            "bad_request",
+        ),
+        (b"{\"id\": 4, \"cmd\": \"status\"}\xff\xfe", "invalid_utf8"),
+        (b"{\"id\": 5, \"cmd\": \"continue\"}", "wrong_phase"),
+        (b"{\"id\": 6, \"cmd\": \"start\"}", "wrong_phase"),
+        (b"{\"id\": 7, \"cmd\": \"accept\"}", "wrong_phase"),
+        (b"{\"id\": 8, \"cmd\": \"resume\"}", "wrong_phase"),
+        (b"{\"id\": 9, \"cmd\": \"verify\"}", "wrong_phase"),
+        (
+            b"{\"id\": 10, \"cmd\": \"rollback\", \"calibration\": \"x\"}",
+            "wrong_phase",
+        ),
+    ];
+    for (line, code) in cases {
+        let reply = raw_exchange(&mut read, &mut write, line).await;
+        assert_eq!(reply["ok"], false, "{reply}");
+        assert_eq!(
+            reply["error"]["code"],
+            *code,
+            "{}: {reply}",
+            String::from_utf8_lossy(line)
+        );
+    }
+    // The connection is still usable, the campaign is still measuring and nothing extra moved.
+    let reply = raw_exchange(&mut read, &mut write, b"{\"id\": 11, \"cmd\": \"status\"}").await;
+    assert_eq!(reply["ok"], true, "{reply}");
+    assert_eq!(reply["result"]["campaign"]["phase"], "measuring", "{reply}");
+    assert!(cell.robot.counters().moves_received <= moves + 1);
+    events.samples(2).await;
+    let id = status(&mut control).await.campaign.unwrap().id;
+    control.call(Command::Abort).await.unwrap();
+    let (_, dataset) = on_disk(&daemon.state_dir, &id);
+    assert_eq!(sample_ids(&dataset).len(), events.saved.len());
+    daemon.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn abort_mid_move_sends_stop_and_keeps_every_sample() {
+    // Slow motion: a wrist move of 10 degrees takes about a second.
+    let cell = start_cell(100.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    let id = control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap()["campaign"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    events.samples(1).await;
+    let robot = cell.robot.clone();
+    until("the next move", || robot.with_state(|s| s.in_motion())).await;
+    let stops_before = cell.robot.counters().stops;
+    let asked = tokio::time::Instant::now();
+    let reply = control.call(Command::Abort).await.unwrap();
+    assert_eq!(reply["aborted"], true);
+    assert_eq!(reply["stop_sent"], true, "{reply}");
+    let counters = cell.robot.counters();
+    assert!(counters.stops > stops_before, "STOP reached the controller");
+    assert!(counters.last_stop_at.unwrap() >= asked);
+    assert!(
+        !cell.robot.with_state(|s| s.in_motion()),
+        "the robot stands still"
+    );
+    let moves = counters.moves_received;
+    let (phase, _) = events.phase(|p| p == Phase::Aborted).await;
+    assert_eq!(phase, Phase::Aborted);
+    let (record, dataset) = on_disk(&daemon.state_dir, &id);
+    assert_eq!(record.phase, Phase::Aborted);
+    let saved: BTreeSet<String> = events.saved.iter().cloned().collect();
+    assert!(!saved.is_empty());
+    assert_eq!(sample_ids(&dataset), saved, "every sample taken is kept");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(
+        cell.robot.counters().moves_received,
+        moves,
+        "nothing moves after abort"
+    );
+    // A new campaign may start after an abort.
+    control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap();
+    control.call(Command::Abort).await.unwrap();
+    daemon.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn accept_then_rollback_keeps_the_whole_history() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut control = daemon.client().await;
+    let mut calibrations = Vec::new();
+    for round in 0..2 {
+        let mut events = daemon.events().await;
+        control
+            .call(Command::Start {
+                campaign: Some(QUICK.into()),
+            })
+            .await
+            .unwrap();
+        assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+        let accepted = control.call(Command::Accept).await.unwrap();
+        calibrations.push(accepted["calibration"].as_str().unwrap().to_string());
+        if round == 0 {
+            // The operator puts the jig back at its first placement for the next campaign.
+            assert!(cell.move_jig_to(0));
+        }
+    }
+    let history = control.call(Command::History).await.unwrap();
+    let ids: Vec<&str> = history["calibrations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        ids,
+        vec![calibrations[1].as_str(), calibrations[0].as_str()]
+    );
+    assert_eq!(history["active"], calibrations[1].as_str());
+
+    let back = control
+        .call(Command::Rollback {
+            calibration: calibrations[0].clone(),
+        })
+        .await
+        .unwrap();
+    assert_eq!(back["active"], calibrations[0].as_str());
+    let history = control.call(Command::History).await.unwrap();
+    assert_eq!(history["active"], calibrations[0].as_str());
+    assert_eq!(
+        history["calibrations"].as_array().unwrap().len(),
+        2,
+        "nothing deleted"
+    );
+    let active: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("active.json")).unwrap()).unwrap();
+    assert_eq!(active["id"], calibrations[0].as_str());
+    assert_eq!(active["pose_convention"], "trans-rz-ry-rx");
+    match control
+        .call(Command::Rollback {
+            calibration: "cal-999999".into(),
+        })
+        .await
+    {
+        Err(ClientError::Refused(e)) => assert!(e.message.contains("cal-999999"), "{e:?}"),
+        other => panic!("rollback to nothing: {other:?}"),
+    }
+    daemon.stop().await;
+}
+
+#[test]
+fn check_config_accepts_the_example_and_names_file_and_line_of_a_mistake() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new(scpcal_bin())
+        .args(["check-config", "config/scpcal.toml"])
+        .current_dir(root)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("config/scpcal.toml: ok"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let bad = EXAMPLE.replacen("[state]\n", "[state]\ncolour = \"red\"\n", 1);
+    assert_ne!(bad, EXAMPLE, "the example changed: update this test");
+    let line = bad.lines().position(|l| l.starts_with("colour")).unwrap() + 1;
+    let path = dir.path().join("broken.toml");
+    std::fs::write(&path, &bad).unwrap();
+    let out = std::process::Command::new(scpcal_bin())
+        .arg("check-config")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!("{}:{line}:", path.display())) && stderr.contains("colour"),
+        "{stderr}"
+    );
+    // `serve` refuses the same file with the same code, before anything starts.
+    let out = std::process::Command::new(scpcal_bin())
+        .arg("serve")
+        .arg("--config")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
+}
+
+#[test]
+fn the_demo_runs_a_whole_campaign_and_prints_its_error() {
+    let out = std::process::Command::new(scpcal_bin())
+        .arg("demo")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("error: position "))
+        .unwrap_or_else(|| panic!("no error line: {stdout}"));
+    let mm: f64 = line["error: position ".len()..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(mm < 1.0, "{line}");
+    assert!(
+        stdout.contains("accepted calibration cal-000001"),
+        "{stdout}"
+    );
+}
+
+/// What systemd would receive: every datagram on the notify socket, read as it arrives (a
+/// full socket queue blocks the sender, so nobody may stop reading).
+struct Notifications(std::sync::Arc<std::sync::Mutex<Vec<String>>>);
+
+impl Notifications {
+    fn listen(sock: tokio::net::UnixDatagram) -> Notifications {
+        let heard = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let into = heard.clone();
+        tokio::spawn(async move {
+            let mut buf = vec![0u8; 4096];
+            while let Ok(n) = sock.recv(&mut buf).await {
+                into.lock()
+                    .unwrap()
+                    .push(String::from_utf8_lossy(&buf[..n]).into_owned());
+            }
+        });
+        Notifications(heard)
+    }
+
+    /// Everything heard since the last call, after waiting `for_time`.
+    async fn take(&self, for_time: Duration) -> Vec<String> {
+        tokio::time::sleep(for_time).await;
+        std::mem::take(&mut *self.0.lock().unwrap())
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn systemd_is_told_ready_status_and_watchdog_and_sigterm_ends_it_cleanly() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("scpcal.toml");
+    write_config(
+        &config(&cell, &dir.path().join("state"), RobotLink::Tcp),
+        &cfg,
+    );
+    let sock_path = dir.path().join("notify.sock");
+    let heard = Notifications::listen(tokio::net::UnixDatagram::bind(&sock_path).unwrap());
+    let env = [("NOTIFY_SOCKET", sock_path.display().to_string())];
+    // WatchdogSec=0.4: pings every 200 ms.
+    let mut daemon = ChildDaemon::spawn(&cfg, &env, Some(400_000)).await;
+
+    let first = heard.take(Duration::from_millis(50)).await;
+    let ready = first
+        .iter()
+        .position(|m| m.lines().any(|l| l == "READY=1"))
+        .unwrap_or_else(|| panic!("no READY=1: {first:?}"));
+    assert!(
+        first[..ready].iter().all(|m| !m.contains("WATCHDOG=1")),
+        "no watchdog ping before READY: {first:?}"
+    );
+    // READY means the operator port answers (it was bound before).
+    let mut control = client(daemon.addr).await;
+    assert_eq!(status(&mut control).await.campaign, None);
+
+    let idle = heard.take(Duration::from_millis(1500)).await;
+    let pings = idle.iter().filter(|m| m.contains("WATCHDOG=1")).count();
+    assert!((4..=10).contains(&pings), "pings at ~200 ms: {idle:?}");
+    assert!(
+        idle.iter()
+            .chain(&first)
+            .any(|m| m.contains("STATUS=robot: not checked, sensor: not checked")),
+        "{first:?} {idle:?}"
+    );
+
+    let mut events = Events::subscribe(daemon.addr).await;
+    control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap();
+    events.samples(2).await;
+    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+    let busy = heard.take(Duration::from_millis(300)).await;
+    assert!(
+        busy.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 2,
+        "pings while measuring: {busy:?}"
+    );
+    assert!(
+        busy.iter().any(
+            |m| m.contains("STATUS=robot: connected, sensor: connected, campaign 000001-quick")
+        ),
+        "{busy:?}"
+    );
+
+    daemon.terminate();
+    let exit = daemon.wait(Duration::from_secs(10)).await;
+    assert!(exit.success(), "{exit}");
+    let last = heard.take(Duration::from_millis(20)).await;
+    assert!(
+        last.iter().any(|m| m.lines().any(|l| l == "STOPPING=1")),
+        "{last:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn no_ready_when_the_state_directory_is_unusable() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    // A file where the state directory should be: not writable as a directory, even for root.
+    let state = dir.path().join("state");
+    std::fs::write(&state, b"not a directory").unwrap();
+    let cfg = dir.path().join("scpcal.toml");
+    write_config(&config(&cell, &state, RobotLink::Tcp), &cfg);
+    let sock_path = dir.path().join("notify.sock");
+    let heard = Notifications::listen(tokio::net::UnixDatagram::bind(&sock_path).unwrap());
+    let out = tokio::process::Command::new(scpcal_bin())
+        .arg("serve")
+        .arg("--config")
+        .arg(&cfg)
+        .env("NOTIFY_SOCKET", &sock_path)
+        .output()
+        .await
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("state directory"),
+        "{out:?}"
+    );
+    let heard = heard.take(Duration::from_millis(20)).await;
+    assert!(heard.iter().all(|m| !m.contains("READY=1")), "{heard:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_mid_move_sends_stop_persists_interrupted_and_resume_goes_on() {
+    let cell = start_cell(100.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let cfg = dir.path().join("scpcal.toml");
+    write_config(&config(&cell, &state, RobotLink::Tcp), &cfg);
+    let mut daemon = ChildDaemon::spawn(&cfg, &[], None).await;
+    let mut events = Events::subscribe(daemon.addr).await;
+    let mut control = client(daemon.addr).await;
+    let id = control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap()["campaign"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    events.samples(1).await;
+    let robot = cell.robot.clone();
+    until("the next move", || robot.with_state(|s| s.in_motion())).await;
+    let asked = tokio::time::Instant::now();
+    daemon.terminate();
+    let exit = daemon.wait(Duration::from_secs(10)).await;
+    assert!(exit.success(), "{exit}");
+    let counters = cell.robot.counters();
+    assert!(
+        counters.last_stop_at.is_some_and(|t| t >= asked),
+        "STOP sent"
+    );
+    assert!(
+        !cell.robot.with_state(|s| s.in_motion()),
+        "the robot stands still"
+    );
+    let (record, dataset) = on_disk(&state, &id);
+    assert_eq!(record.phase, Phase::Interrupted);
+    let reason = record.reason.clone().unwrap_or_default();
+    assert!(reason.contains("STOP was sent"), "{reason}");
+    let saved: BTreeSet<String> = events.saved.iter().cloned().collect();
+    assert_eq!(sample_ids(&dataset), saved);
+
+    // Restart: the campaign is found interrupted with its samples; nothing moves by itself.
+    let moves = cell.robot.counters().moves_received;
+    let daemon = ChildDaemon::spawn(&cfg, &[], None).await;
+    let mut control = client(daemon.addr).await;
+    let campaign = status(&mut control).await.campaign.expect("found");
+    assert_eq!(campaign.phase, Phase::Interrupted);
+    assert_eq!(campaign.samples, saved.len());
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(
+        cell.robot.counters().moves_received,
+        moves,
+        "no move before resume"
+    );
+    let (_, want) = next_pose(&record, &dataset).expect("a pose left");
+    control.call(Command::Resume).await.unwrap();
+    let robot = cell.robot.clone();
+    until("a move after resume", || {
+        robot.counters().moves_received > moves
+    })
+    .await;
+    let first = cell.robot.received_moves()[moves as usize].clone();
+    assert!(
+        max_diff(&first.joints_deg, &want) < 1e-6,
+        "resumed at {:?}, expected {want:?}",
+        first.joints_deg
+    );
+    control.call(Command::Abort).await.unwrap();
+}

@@ -1,0 +1,483 @@
+//! Shared by the daemon's end-to-end tests: a mock cell on real sockets, a configuration that
+//! points the daemon at it, and the daemon itself, either in this process (`service::run_on`)
+//! or as a child process (`scpcal serve`, for SIGKILL, SIGTERM and sd_notify).
+//!
+//! Timeouts are short so that fault tests are quick: a silent device is given up on in a few
+//! hundred milliseconds rather than seconds.
+
+use scpcal::daemon::api::{Command, Event, Phase, Status};
+use scpcal::daemon::config::{RawCampaign, RawConfig, RawPlacement, Settings};
+use scpcal::daemon::operator::protocol::StreamLine;
+use scpcal::daemon::operator::{OperatorClient, OperatorConfig, Subscription};
+use scpcal::daemon::service::{self, ServeError};
+use scpcal::daemon::store::CampaignRecord;
+use scpcal::devices::robot::config::SettleConfig;
+use scpcal::devices::robot::{Backoff, LinkConfig};
+use scpcal::devices::sensor::ReconnectBackoff;
+use scpcal::format::dataset::Dataset;
+use scpcal::mock::cell::{MockCell, MockCellConfig};
+use serde_json::Value;
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::sync::{mpsc, Arc};
+use std::time::Duration;
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+
+/// The documented example configuration; every test configuration starts from it.
+pub const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+/// A bound for what should happen soon; only a failing test waits this long.
+pub const PATIENCE: Duration = Duration::from_secs(30);
+/// The short campaign the fault and power-loss tests run: the first poses of each placement
+/// of the default campaign.
+pub const QUICK: &str = "quick";
+pub const QUICK_POSES: usize = 3;
+
+/// How the robot is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotLink {
+    Tcp,
+    Pty,
+}
+
+/// A mock cell whose controller moves at `joint_speed_deg_s` at 100 % (the daemon moves at
+/// 10 %).
+pub async fn start_cell(joint_speed_deg_s: f64, pty: bool) -> MockCell {
+    let config = MockCellConfig {
+        max_joint_speed_deg_s: joint_speed_deg_s,
+        serve_pty: pty,
+        ..MockCellConfig::default()
+    };
+    MockCell::start(&config).await.expect("mock cell starts")
+}
+
+/// The example configuration pointed at `cell`, with short device timeouts, the state in
+/// `state_dir`, the operator port on a free loopback port, and the `quick` campaign added.
+pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
+    let mut raw: RawConfig = toml::from_str(EXAMPLE).expect("the example parses");
+    raw.links.robot.link = match link {
+        RobotLink::Tcp => LinkConfig::Tcp {
+            address: cell.robot_addr().to_string(),
+        },
+        RobotLink::Pty => LinkConfig::Serial {
+            port: cell.robot_pty_path().expect("the cell serves a pty").into(),
+            baud: 115_200,
+            data_bits: Default::default(),
+            parity: Default::default(),
+            stop_bits: Default::default(),
+            flow_control: Default::default(),
+        },
+    };
+    let robot = &mut raw.links.robot;
+    robot.request_timeout_ms = 150;
+    robot.connect_timeout_ms = 300;
+    robot.read_retries = 1;
+    robot.backoff = Backoff::new(Duration::from_millis(10), Duration::from_millis(40), 2.0, 3)
+        .expect("valid backoff");
+    robot.settle = SettleConfig {
+        tolerance_deg: 0.01,
+        consecutive_reads: 2,
+        poll_interval_ms: 5,
+        deadline_ms: 1500,
+    };
+    let sensor = &mut raw.links.sensor;
+    sensor.address = cell.sensor_addr().to_string();
+    sensor.connect_timeout_ms = 300;
+    sensor.trigger_timeout_ms = 250;
+    sensor.trigger_retries = 1;
+    sensor.ping_timeout_ms = 200;
+    sensor.reconnect = ReconnectBackoff {
+        initial_ms: 10,
+        max_ms: 40,
+        attempts: 3,
+    };
+    raw.state.directory = state_dir.to_path_buf();
+    raw.operator = OperatorConfig {
+        listen: "127.0.0.1:0".parse().expect("address"),
+        ..OperatorConfig::default()
+    };
+    raw.sim = Some(MockCellConfig::default().sim);
+    let quick = RawCampaign {
+        placements: raw.campaigns["default"]
+            .placements
+            .iter()
+            .map(|p| RawPlacement {
+                name: p.name.clone(),
+                poses: p
+                    .poses
+                    .as_ref()
+                    .map(|v| v.iter().take(QUICK_POSES).cloned().collect()),
+                generate: None,
+            })
+            .collect(),
+    };
+    raw.campaigns.insert(QUICK.into(), quick);
+    raw
+}
+
+/// A daemon running in this process on its own operator port.
+pub struct Daemon {
+    pub addr: SocketAddr,
+    pub state_dir: PathBuf,
+    stop: watch::Sender<bool>,
+    task: JoinHandle<Result<(), ServeError>>,
+}
+
+impl Daemon {
+    pub async fn start(raw: RawConfig) -> Daemon {
+        let text = toml::to_string(&raw).expect("config serialises");
+        let state_dir = raw.state.directory.clone();
+        let settings = Arc::new(
+            Settings::from_raw(raw).unwrap_or_else(|(path, m)| panic!("config: {path}: {m}")),
+        );
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        let (stop, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(service::run_on(settings, text, listener, stop_rx));
+        Daemon {
+            addr,
+            state_dir,
+            stop,
+            task,
+        }
+    }
+
+    pub async fn client(&self) -> OperatorClient {
+        client(self.addr).await
+    }
+
+    pub async fn events(&self) -> Events {
+        Events::subscribe(self.addr).await
+    }
+
+    /// Shuts down as SIGTERM would and waits for the service to end.
+    pub async fn stop(self) {
+        let _ = self.stop.send(true);
+        tokio::time::timeout(PATIENCE, self.task)
+            .await
+            .expect("the daemon stops in time")
+            .expect("the daemon task did not panic")
+            .expect("the daemon ends cleanly");
+    }
+}
+
+pub async fn client(addr: SocketAddr) -> OperatorClient {
+    OperatorClient::connect(addr).await.expect("operator port")
+}
+
+/// A subscription that remembers what it saw.
+pub struct Events {
+    sub: Subscription,
+    /// Sample ids reported saved, in order.
+    pub saved: Vec<String>,
+    pub last_status: Option<Status>,
+}
+
+impl Events {
+    pub async fn subscribe(addr: SocketAddr) -> Events {
+        let sub = client(addr).await.subscribe().await.expect("subscribe");
+        Events {
+            sub,
+            saved: Vec::new(),
+            last_status: None,
+        }
+    }
+
+    /// The next engine event (status lines are noted, not returned); `None` at the end.
+    pub async fn next(&mut self) -> Option<Event> {
+        loop {
+            let line = tokio::time::timeout(PATIENCE, self.sub.next())
+                .await
+                .expect("an event in time")
+                .ok()??;
+            match line {
+                StreamLine::Engine(e) => {
+                    if let Event::Sample { id, .. } = &e {
+                        self.saved.push(id.clone());
+                    }
+                    return Some(e);
+                }
+                StreamLine::Status(s) => self.last_status = Some(*s),
+                StreamLine::Lagged { missed } => panic!("the test subscriber lagged {missed}"),
+                StreamLine::Shutdown => return None,
+            }
+        }
+    }
+
+    /// Waits for a phase event matching `want`; returns its reason.
+    pub async fn phase(&mut self, want: impl Fn(Phase) -> bool) -> (Phase, Option<String>) {
+        loop {
+            match self.next().await {
+                Some(Event::Phase { phase, reason, .. }) if want(phase) => return (phase, reason),
+                Some(_) => {}
+                None => panic!("the event stream ended"),
+            }
+        }
+    }
+
+    /// Waits until `n` samples have been reported saved in all.
+    pub async fn samples(&mut self, n: usize) {
+        while self.saved.len() < n {
+            match self.next().await {
+                Some(Event::Phase {
+                    phase: phase @ (Phase::Paused | Phase::Failed | Phase::Aborted),
+                    reason,
+                    ..
+                }) => panic!("the campaign stopped ({phase:?}: {reason:?}) before {n} samples"),
+                Some(_) => {}
+                None => panic!("the event stream ended"),
+            }
+        }
+    }
+}
+
+/// What a campaign run ended in.
+#[derive(Debug, Clone, PartialEq)]
+pub enum End {
+    /// The result waits for the operator's decision.
+    Decision,
+    /// Stopped by a fault (or failed, or aborted) with this reason.
+    Stopped(Phase, Option<String>),
+}
+
+/// Drives the current campaign as an operator would: moves the jig and continues when asked,
+/// until it waits for a decision or stops.
+pub async fn drive(events: &mut Events, control: &mut OperatorClient, cell: &MockCell) -> End {
+    loop {
+        match events.next().await {
+            Some(Event::Phase { phase, reason, .. }) => match phase {
+                Phase::WaitingForJig => {
+                    cell.next_placement().expect("a further placement");
+                    control.call(Command::Continue).await.expect("continue");
+                }
+                Phase::AwaitingDecision => return End::Decision,
+                Phase::Paused | Phase::Failed | Phase::Aborted | Phase::Interrupted => {
+                    return End::Stopped(phase, reason)
+                }
+                _ => {}
+            },
+            Some(_) => {}
+            None => panic!("the event stream ended"),
+        }
+    }
+}
+
+pub async fn status(control: &mut OperatorClient) -> Status {
+    serde_json::from_value(control.call(Command::Status).await.expect("status")).expect("shape")
+}
+
+/// The campaign's record and dataset as they are on disk now.
+pub fn on_disk(state_dir: &Path, campaign: &str) -> (CampaignRecord, Option<Dataset>) {
+    let dir = state_dir.join("campaigns").join(campaign);
+    let record: CampaignRecord = serde_json::from_slice(
+        &std::fs::read(dir.join("campaign.json")).expect("campaign.json is there"),
+    )
+    .expect("campaign.json parses");
+    let dataset = match std::fs::read_to_string(dir.join("dataset.json")) {
+        Ok(text) => Some(Dataset::from_json_str(&text).expect("dataset.json is a valid dataset")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => panic!("dataset.json: {e}"),
+    };
+    (record, dataset)
+}
+
+/// Sample ids in a dataset.
+pub fn sample_ids(dataset: &Option<Dataset>) -> BTreeSet<String> {
+    dataset
+        .iter()
+        .flat_map(|d| d.data.samples.iter().map(|s| s.id.clone()))
+        .collect()
+}
+
+/// The pose a campaign continues at: the first of its placement neither measured nor
+/// skipped, with its planned joints.
+pub fn next_pose(record: &CampaignRecord, dataset: &Option<Dataset>) -> Option<(String, Vec<f64>)> {
+    let done = sample_ids(dataset);
+    let p = record.placement;
+    (0..record.plan.get(p)?.poses_deg.len())
+        .map(|k| (record.sample_id(p, k), k))
+        .find(|(id, _)| !done.contains(id) && !record.skipped.iter().any(|s| &s.id == id))
+        .map(|(id, k)| (id, record.plan[p].poses_deg[k].clone()))
+}
+
+/// Largest absolute difference of two joint vectors.
+pub fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Polls `f` every 2 ms until it is true.
+pub async fn until(what: &str, mut f: impl FnMut() -> bool) {
+    let deadline = tokio::time::Instant::now() + PATIENCE;
+    while !f() {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "waited too long for {what}"
+        );
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+}
+
+/// Writes a configuration file for a child daemon.
+pub fn write_config(raw: &RawConfig, path: &Path) {
+    std::fs::write(path, toml::to_string(raw).expect("config serialises")).expect("write config");
+}
+
+/// `scpcal serve` as a child process; its stderr is read by a thread.
+pub struct ChildDaemon {
+    pub child: Child,
+    pub addr: SocketAddr,
+    pub stderr: mpsc::Receiver<String>,
+}
+
+/// The `scpcal` binary Cargo built for these tests.
+pub fn scpcal_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_scpcal")
+}
+
+impl ChildDaemon {
+    /// Starts `scpcal serve --config FILE` (through `sh -c` when `watchdog_usec` is given, so
+    /// that `WATCHDOG_PID` can be the daemon's own pid, as systemd sets it) and waits until it
+    /// logs its operator address.
+    pub async fn spawn(config: &Path, env: &[(&str, String)], watchdog_usec: Option<u64>) -> Self {
+        let mut cmd = match watchdog_usec {
+            None => {
+                let mut c = std::process::Command::new(scpcal_bin());
+                c.arg("serve").arg("--config").arg(config);
+                c
+            }
+            Some(usec) => {
+                let mut c = std::process::Command::new("sh");
+                c.arg("-c")
+                    .arg(r#"WATCHDOG_PID=$$ WATCHDOG_USEC="$1" exec "$2" serve --config "$3""#)
+                    .arg("sh")
+                    .arg(usec.to_string())
+                    .arg(scpcal_bin())
+                    .arg(config);
+                c
+            }
+        };
+        cmd.env("RUST_LOG", "scpcal=info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd.spawn().expect("scpcal serve starts");
+        let stderr = child.stderr.take().expect("piped stderr");
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { return };
+                if tx.send(line).is_err() {
+                    return;
+                }
+            }
+        });
+        let deadline = tokio::time::Instant::now() + PATIENCE;
+        let mut seen = Vec::new();
+        let addr = loop {
+            match rx.try_recv() {
+                Ok(line) => {
+                    if let Some(addr) = ready_address(&line) {
+                        break addr;
+                    }
+                    seen.push(line);
+                }
+                Err(mpsc::TryRecvError::Empty) => {
+                    if let Ok(Some(status)) = child.try_wait() {
+                        panic!("scpcal serve exited with {status}: {seen:#?}");
+                    }
+                    assert!(
+                        tokio::time::Instant::now() < deadline,
+                        "no ready line: {seen:#?}"
+                    );
+                    tokio::time::sleep(Duration::from_millis(2)).await;
+                }
+                Err(mpsc::TryRecvError::Disconnected) => panic!("stderr closed: {seen:#?}"),
+            }
+        };
+        ChildDaemon {
+            child,
+            addr,
+            stderr: rx,
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGKILL, as a power loss would end it.
+    pub fn kill(&mut self) {
+        self.child.kill().expect("SIGKILL");
+        self.child.wait().expect("reaped");
+    }
+
+    /// Sends SIGTERM.
+    pub fn terminate(&self) {
+        let status = std::process::Command::new("kill")
+            .arg("-TERM")
+            .arg(self.pid().to_string())
+            .status()
+            .expect("kill runs");
+        assert!(status.success(), "kill -TERM failed");
+    }
+
+    /// Waits for the process to exit on its own (up to `limit`).
+    pub async fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let deadline = tokio::time::Instant::now() + limit;
+        loop {
+            if let Some(status) = self.child.try_wait().expect("try_wait") {
+                return status;
+            }
+            if tokio::time::Instant::now() >= deadline {
+                let log: Vec<String> = self.stderr.try_iter().collect();
+                panic!("the daemon did not exit within {limit:?}; its log: {log:#?}");
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+}
+
+impl Drop for ChildDaemon {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The operator address from the service's "scpcal ready" log line.
+fn ready_address(line: &str) -> Option<SocketAddr> {
+    if !line.contains("scpcal ready") {
+        return None;
+    }
+    let rest = line.split("listen=").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// The result's sensor pose, from a `result` reply.
+pub fn result_sensor(result: &Value) -> scpcal::core::pose::Pose6 {
+    serde_json::from_value(result["result"]["sensor"].clone()).expect("result has a sensor pose")
+}
+
+/// Writes a figure the robustness tests measured to `target/<name>` (next to Cargo's test
+/// scratch directory), so it survives without `--nocapture`.
+pub fn write_figure(name: &str, text: &str) {
+    let target = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(std::env::temp_dir);
+    let _ = std::fs::write(target.join(name), text);
+}
