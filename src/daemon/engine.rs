@@ -24,8 +24,8 @@ use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, La
 use crate::core::jig::FivePoints;
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::profile::{extract_five_points, label_reported_points};
-use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController};
-use crate::devices::sensor::{LineSensor, Measurement};
+use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController, RobotError};
+use crate::devices::sensor::{LineSensor, Measurement, SensorError};
 use crate::format::dataset::Dataset;
 use serde_json::{json, Value};
 use std::future::Future;
@@ -82,20 +82,73 @@ impl Current {
     }
 }
 
+/// What `status` says about each device, from the outcome of the last call the engine made:
+/// `connected`, `reconnecting` (the last call failed and the next one reopens the link) or
+/// `error: <why the last call failed>`.
+#[derive(Debug, Clone, PartialEq)]
+struct Health {
+    robot: String,
+    sensor: String,
+}
+
+const CONNECTED: &str = "connected";
+const RECONNECTING: &str = "reconnecting";
+
+impl Health {
+    /// Notes the outcome of a robot call; a failure becomes a reason naming the robot.
+    fn robot<T>(&mut self, outcome: Result<T, RobotError>) -> Result<T, String> {
+        match outcome {
+            Ok(v) => {
+                self.robot = CONNECTED.into();
+                Ok(v)
+            }
+            Err(e) => {
+                self.robot = format!("error: {e}");
+                Err(format!("robot: {e}"))
+            }
+        }
+    }
+
+    /// Notes the outcome of a sensor call; a failure becomes a reason naming the sensor.
+    fn sensor<T>(&mut self, outcome: Result<T, SensorError>) -> Result<T, String> {
+        match outcome {
+            Ok(v) => {
+                self.sensor = CONNECTED.into();
+                Ok(v)
+            }
+            Err(e) => {
+                self.sensor = format!("error: {e}");
+                Err(format!("sensor: {e}"))
+            }
+        }
+    }
+
+    /// The operator resumes: devices in error get another chance.
+    fn retrying(&mut self) {
+        for status in [&mut self.robot, &mut self.sensor] {
+            if status.starts_with("error") {
+                *status = RECONNECTING.into();
+            }
+        }
+    }
+}
+
 pub struct Engine<R, S> {
     settings: Arc<Settings>,
     config_text: String,
     store: Store,
     devices: Devices<R, S>,
     current: Option<Current>,
-    robot_status: String,
-    sensor_status: String,
+    health: Health,
+    /// The device states last announced with an `Event::Device`.
+    announced: Health,
     /// Bumped while the loop is alive; the service pings systemd's watchdog only when it moves.
     heartbeat: Arc<AtomicU64>,
 }
 
-/// How often the engine's loop proves it is alive.
-const HEARTBEAT: Duration = Duration::from_millis(500);
+/// How often the engine's loop proves it is alive, ms.
+pub const HEARTBEAT_MS: u64 = 500;
+const HEARTBEAT: Duration = Duration::from_millis(HEARTBEAT_MS);
 
 fn storage(e: StoreError) -> EngineError {
     EngineError::Storage(e.to_string())
@@ -116,8 +169,14 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             store,
             devices,
             current: None,
-            robot_status: "not checked".into(),
-            sensor_status: "not checked".into(),
+            health: Health {
+                robot: "not checked".into(),
+                sensor: "not checked".into(),
+            },
+            announced: Health {
+                robot: "not checked".into(),
+                sensor: "not checked".into(),
+            },
             heartbeat: Arc::new(AtomicU64::new(0)),
         };
         if let Some(id) = engine.store.campaign_ids()?.pop() {
@@ -167,16 +226,26 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.heartbeat.clone()
     }
 
-    fn status(&self) -> Status {
+    /// The status `status` answers with (the service publishes it before READY, so the
+    /// operator port never shows an empty status).
+    pub fn status(&self) -> Status {
         Status {
-            robot: self.robot_status.clone(),
-            sensor: self.sensor_status.clone(),
+            robot: self.health.robot.clone(),
+            sensor: self.health.sensor.clone(),
             campaign: self.current.as_ref().map(|c| c.status()),
             active_calibration: self.store.active().ok().flatten().map(|c| c.id),
         }
     }
 
-    fn publish(&self, inbox: &EngineInbox) {
+    /// Publishes the status, and an `Event::Device` when a device's state changed.
+    fn publish(&mut self, inbox: &EngineInbox) {
+        if self.health != self.announced {
+            self.announced = self.health.clone();
+            let _ = inbox.events.send(Event::Device {
+                robot: self.health.robot.clone(),
+                sensor: self.health.sensor.clone(),
+            });
+        }
         let _ = inbox.status.send(self.status());
     }
 
@@ -194,37 +263,65 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             if busy {
                 tokio::select! {
                     biased;
-                    _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
-                    done = self.work(&mut inbox) => if done { continue },
+                    _ = &mut shutdown => {
+                        // The step was dropped mid-way: the robot may be moving.
+                        let moving = matches!(phase, Some(Phase::Preflight | Phase::Measuring));
+                        self.shut_down(&inbox, moving).await;
+                        return;
+                    }
+                    _ = self.work(&mut inbox) => {}
                 }
-            } else {
+                continue;
+            }
+            let req = tokio::select! {
+                biased;
+                _ = &mut shutdown => { self.shut_down(&inbox, false).await; return; }
+                _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); continue; }
+                req = inbox.commands.recv() => req,
+            };
+            let Some(req) = req else {
+                self.shut_down(&inbox, false).await;
+                return;
+            };
+            if matches!(req.command, Command::Verify) {
+                // Verify moves the robot: raced like campaign work, so abort and SIGTERM stop it.
                 tokio::select! {
                     biased;
-                    _ = &mut shutdown => { self.shut_down(&inbox).await; return; }
-                    _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); }
-                    req = inbox.commands.recv() => match req {
-                        Some(req) => self.handle(req, &inbox).await,
-                        None => { self.shut_down(&inbox).await; return; }
-                    },
+                    _ = &mut shutdown => { self.shut_down(&inbox, true).await; return; }
+                    _ = self.verify(req, &mut inbox) => {}
                 }
+            } else {
+                self.handle(req, &inbox).await;
             }
         }
     }
 
-    async fn shut_down(&mut self, inbox: &EngineInbox) {
-        if let Some(c) = &self.current {
-            if matches!(c.record.phase, Phase::Preflight | Phase::Measuring) {
-                let _ = self.devices.robot.stop().await;
-            }
-        }
+    /// SIGTERM: STOP if the robot may be moving, then persist the campaign as interrupted.
+    async fn shut_down(&mut self, inbox: &EngineInbox, stop_motion: bool) {
+        let stop = if stop_motion {
+            Some(match self.devices.robot.stop().await {
+                Ok(()) => "STOP was sent".to_string(),
+                Err(e) => format!("STOP could not be delivered: {e}"),
+            })
+        } else {
+            None
+        };
         if let Some(c) = self.current.as_mut() {
+            let was = c.record.phase;
             if matches!(
-                c.record.phase,
+                was,
                 Phase::Preflight | Phase::Measuring | Phase::Identifying
             ) {
                 c.record.phase = Phase::Interrupted;
-                c.record.reason = Some("the daemon was stopped".into());
-                let _ = self.store.save_record(&c.record);
+                c.record.reason = Some(format!(
+                    "the daemon was stopped while the campaign was {}{}; {} samples are on disk",
+                    phase_name(was),
+                    stop.map(|s| format!(" ({s})")).unwrap_or_default(),
+                    c.dataset.data.samples.len()
+                ));
+                if let Err(e) = self.store.save_record(&c.record) {
+                    tracing::error!("cannot persist the interrupted campaign: {e}");
+                }
             }
         }
         self.publish(inbox);
@@ -232,35 +329,39 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 
     /// One unit of campaign work (a preflight, one pose, an identification), raced against
     /// the command queue. Returns when the unit is done or an abort cancelled it.
-    async fn work(&mut self, inbox: &mut EngineInbox) -> bool {
+    async fn work(&mut self, inbox: &mut EngineInbox) {
         let Some(cur) = self.current.as_mut() else {
-            return true;
+            return;
         };
         let passive = Passive {
             store: &self.store,
             heartbeat: &self.heartbeat,
             status: Status {
-                robot: self.robot_status.clone(),
-                sensor: self.sensor_status.clone(),
+                robot: self.health.robot.clone(),
+                sensor: self.health.sensor.clone(),
                 campaign: Some(cur.status()),
                 active_calibration: self.store.active().ok().flatten().map(|c| c.id),
             },
         };
         let settings = self.settings.clone();
         let events = inbox.events.clone();
+        let health = &mut self.health;
         let outcome = match cur.record.phase {
             Phase::Preflight => {
-                race(
-                    preflight(&mut self.devices, &settings, cur),
-                    &mut inbox.commands,
-                    &passive,
-                )
-                .await
+                let step = preflight(&mut self.devices, health, &settings, cur);
+                race(step, &mut inbox.commands, &passive).await
             }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
-                    let step =
-                        measure_pose(&mut self.devices, &settings, &self.store, cur, k, &events);
+                    let step = measure_pose(
+                        &mut self.devices,
+                        health,
+                        &settings,
+                        &self.store,
+                        cur,
+                        k,
+                        &events,
+                    );
                     race(step, &mut inbox.commands, &passive).await
                 }
                 None => Raced::Done(Ok(end_of_placement(cur))),
@@ -269,7 +370,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let job = identify_job(settings.clone(), self.store.dataset_path(&cur.record.id));
                 race(job, &mut inbox.commands, &passive).await
             }
-            _ => return true,
+            _ => return,
         };
         match outcome {
             Raced::Done(Ok(next)) => self.apply(next, &inbox.events),
@@ -282,17 +383,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Some("aborted by the operator".into()),
                     &inbox.events,
                 );
-                let _ = req.reply.send(match stop {
-                    Ok(()) => Ok(json!({"aborted": true, "stop_sent": true})),
-                    Err(e) => Ok(
-                        json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()}),
-                    ),
-                });
+                let _ = req.reply.send(Ok(abort_reply(&stop)));
             }
             Raced::Closed => {}
         }
         self.publish(inbox);
-        true
     }
 
     /// Applies the result of a unit of work.
@@ -341,9 +436,13 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Ok(()) => (phase, reason),
             Err(e) => {
                 // The state directory refused the write: keep going in memory as paused, so
-                // nothing moves until an operator has looked.
+                // nothing moves until an operator has looked. The reason keeps what happened.
                 cur.record.phase = Phase::Paused;
-                cur.record.reason = Some(format!("cannot persist the campaign: {e}"));
+                let cannot = format!("cannot persist the campaign: {e}");
+                cur.record.reason = Some(match reason {
+                    Some(r) => format!("{r}; {cannot}"),
+                    None => cannot,
+                });
                 (Phase::Paused, cur.record.reason.clone())
             }
         };
@@ -404,11 +503,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Command::Resume => {
                 let cur = self.expect_phase(&[Phase::Paused, Phase::Interrupted])?;
-                let next = if cur.dataset.data.samples.is_empty() {
-                    Phase::Preflight
+                // The controller's state is unknown after a fault or a restart: check it all
+                // again (preflight) before anything moves. Only a campaign with nothing left
+                // to measure goes straight back to its identification.
+                let last = cur.record.placement + 1 >= cur.record.plan.len();
+                let next = if last && cur.next_pose().is_none() {
+                    Phase::Identifying
                 } else {
-                    Phase::Measuring
+                    Phase::Preflight
                 };
+                self.health.retrying();
                 self.transition(next, None, events);
                 Ok(json!({"phase": next}))
             }
@@ -422,7 +526,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Some(format!("aborted by the operator while {}", phase_name(p))),
                     events,
                 );
-                Ok(json!({"aborted": true, "stop_sent": stop.is_ok()}))
+                Ok(abort_reply(&stop))
             }
             Command::Accept => {
                 let cur = self.expect_phase(&[Phase::AwaitingDecision])?;
@@ -472,7 +576,12 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.store.save_taught(&taught).map_err(storage)?;
                 Ok(json!({"placement": placement, "joints_deg": joints}))
             }
-            Command::Verify => self.verify(inbox).await,
+            Command::Verify => {
+                // `run` hands verify to `Engine::verify`, which races it against abort.
+                Err(EngineError::Invalid(
+                    "verify is handled by the engine loop".into(),
+                ))
+            }
         }
     }
 
@@ -516,8 +625,49 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     }
 
     /// Measures the first poses of the current placement and reports how well the active
-    /// calibration makes the jig stand still.
-    async fn verify(&mut self, inbox: &EngineInbox) -> Result<Value, EngineError> {
+    /// calibration makes the jig stand still. Raced against the command queue like campaign
+    /// work: `abort` drops it at once and sends STOP (a campaign, if any, is left as it was).
+    async fn verify(&mut self, req: Request, inbox: &mut EngineInbox) {
+        let (calibration, t_flange_sensor, poses) = match self.verify_plan() {
+            Ok(plan) => plan,
+            Err(e) => {
+                let _ = req.reply.send(Err(e));
+                return;
+            }
+        };
+        let passive = Passive {
+            store: &self.store,
+            heartbeat: &self.heartbeat,
+            status: self.status(),
+        };
+        let job = verify_job(
+            &mut self.devices,
+            &mut self.health,
+            &self.settings,
+            &poses,
+            &t_flange_sensor,
+        );
+        match race(job, &mut inbox.commands, &passive).await {
+            Raced::Done(outcome) => {
+                let _ = req.reply.send(outcome.map(|spread| {
+                    json!({"calibration": calibration, "poses": poses.len(), "max_deviation_mm": spread})
+                }));
+            }
+            Raced::Abort(abort) => {
+                let stop = self.devices.robot.stop().await;
+                let _ = req.reply.send(Err(EngineError::WrongPhase(
+                    "verify was aborted by the operator".into(),
+                )));
+                let _ = abort.reply.send(Ok(abort_reply(&stop)));
+            }
+            Raced::Closed => {}
+        }
+        self.publish(inbox);
+    }
+
+    /// What verify measures: the active calibration and the first three poses of the current
+    /// placement of the default campaign.
+    fn verify_plan(&self) -> Result<(String, Iso3, Vec<Vec<f64>>), EngineError> {
         if let Some(p) = self
             .current
             .as_ref()
@@ -539,33 +689,60 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             .current
             .as_ref()
             .map_or(0, |c| c.record.placement.min(plan.len().saturating_sub(1)));
-        let poses: Vec<Vec<f64>> = plan[placement].poses_deg.iter().take(3).cloned().collect();
-        let t_flange_sensor = active.t_flange_sensor.to_isometry();
-        let mut origins = Vec::new();
-        for q in &poses {
-            let (joints, points) = move_and_measure(&mut self.devices, &self.settings, q)
-                .await
-                .map_err(EngineError::Device)?;
-            let (t_sensor_jig, _) = gate(&self.settings, &points).map_err(EngineError::Device)?;
-            let t_base_flange = self
-                .settings
-                .robot_nominal
-                .t_base_flange(&joints.iter().map(|v| v.to_radians()).collect::<Vec<_>>())
-                .map_err(|e| EngineError::Device(e.to_string()))?;
-            origins.push(
-                (t_base_flange * t_flange_sensor * t_sensor_jig)
-                    .translation
-                    .vector,
-            );
-        }
-        let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
-        let spread = origins
-            .iter()
-            .map(|o| (o - mean).norm())
-            .fold(0.0, f64::max);
-        let _ = inbox;
-        Ok(json!({"calibration": active.id, "poses": poses.len(), "max_deviation_mm": spread}))
+        let poses = plan
+            .get(placement)
+            .map(|p| p.poses_deg.iter().take(3).cloned().collect())
+            .unwrap_or_default();
+        Ok((active.id, active.t_flange_sensor.to_isometry(), poses))
     }
+}
+
+/// The answer to `abort`: whether the STOP reached the controller.
+fn abort_reply(stop: &Result<(), RobotError>) -> Value {
+    match stop {
+        Ok(()) => json!({"aborted": true, "stop_sent": true}),
+        Err(e) => json!({"aborted": true, "stop_sent": false, "stop_error": e.to_string()}),
+    }
+}
+
+/// Verify's measurements: the spread of the jig origin in the base frame, mm.
+async fn verify_job<R: RobotController, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    settings: &Settings,
+    poses: &[Vec<f64>],
+    t_flange_sensor: &Iso3,
+) -> Result<f64, EngineError> {
+    let mut origins = Vec::new();
+    for q in poses {
+        let state = health
+            .robot(devices.robot.state().await)
+            .map_err(EngineError::Device)?;
+        if let Some(problem) = state_problem(&state) {
+            return Err(EngineError::Device(problem));
+        }
+        let joints = move_to_pose(devices, health, settings, q)
+            .await
+            .map_err(EngineError::Device)?;
+        let points = read_five_points(devices, health, settings)
+            .await
+            .map_err(EngineError::Device)?;
+        let (t_sensor_jig, _) = gate(settings, &points).map_err(EngineError::Device)?;
+        let t_base_flange = settings
+            .robot_nominal
+            .t_base_flange(&joints.iter().map(|v| v.to_radians()).collect::<Vec<_>>())
+            .map_err(|e| EngineError::Device(e.to_string()))?;
+        origins.push(
+            (t_base_flange * t_flange_sensor * t_sensor_jig)
+                .translation
+                .vector,
+        );
+    }
+    let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
+    Ok(origins
+        .iter()
+        .map(|o| (o - mean).norm())
+        .fold(0.0, f64::max))
 }
 
 /// What the engine can answer while a unit of work runs.
@@ -690,18 +867,18 @@ fn calibration_record(
     })
 }
 
-/// Device state before the first move: reachable, servo on, no e-stop, no fault; every planned
-/// pose inside the limits. The first pose's measurement then proves the jig is in view.
+/// Device state before the first move, and again on every resume: reachable, servo on, no
+/// e-stop, no fault, not moving; the sensor answers; every planned pose inside the limits.
+/// The first pose's measurement then proves the jig is in view.
 async fn preflight<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     cur: &mut Current,
 ) -> Result<Next, String> {
-    let identity = devices
-        .robot
-        .identify()
-        .await
-        .map_err(|e| format!("preflight: robot controller: {e}"))?;
+    let identity = health
+        .robot(devices.robot.identify().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     if identity.axis_count != settings.robot_nominal.joint_count() {
         return Ok(Next::Phase(
             Phase::Failed,
@@ -712,19 +889,20 @@ async fn preflight<R: RobotController, S: LineSensor>(
             )),
         ));
     }
-    let state = devices
-        .robot
-        .state()
-        .await
-        .map_err(|e| format!("preflight: robot state: {e}"))?;
+    let state = health
+        .robot(devices.robot.state().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     if let Some(problem) = state_problem(&state) {
         return Err(format!("preflight: {problem}"));
     }
-    devices
-        .sensor
-        .ping()
-        .await
-        .map_err(|e| format!("preflight: sensor: {e}"))?;
+    if state.in_motion {
+        return Err(
+            "preflight: the robot is still moving (wait until it stops, then resume)".into(),
+        );
+    }
+    health
+        .sensor(devices.sensor.ping().await)
+        .map_err(|e| format!("preflight: {e}"))?;
     let limits = robot_limits(settings);
     for (p, placement) in cur.record.plan.iter().enumerate() {
         for (k, q) in placement.poses_deg.iter().enumerate() {
@@ -766,48 +944,62 @@ fn robot_limits(settings: &Settings) -> RobotLimits {
     }
 }
 
-/// Moves to `q_deg`, waits until settled, reads the joints and triggers the sensor.
-async fn move_and_measure<R: RobotController, S: LineSensor>(
+/// Whether the robot may still be moving after a failed move: the MOVE may have arrived and
+/// the link went quiet. (A refused or limit-checked move never started; a settle deadline or
+/// a fault during the move already sent STOP.)
+fn may_still_move(e: &RobotError) -> bool {
+    matches!(
+        e,
+        RobotError::MoveUnconfirmed { .. }
+            | RobotError::Timeout { .. }
+            | RobotError::Disconnected { .. }
+            | RobotError::Connect { .. }
+    )
+}
+
+/// Moves to `q_deg`, waits until settled, reads the joints. If the move failed in a way that
+/// leaves the robot possibly moving with nobody watching, a STOP is attempted (never the move
+/// again) and its outcome added to the reason.
+async fn move_to_pose<R: RobotController, S>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     q_deg: &[f64],
-) -> Result<(Vec<f64>, Result<FivePoints, String>), String> {
+) -> Result<Vec<f64>, String> {
     let target = MoveTarget {
         joints_deg: q_deg.to_vec(),
         speed_pct: settings.speed_percent,
     };
-    devices
-        .robot
-        .move_and_settle(&target)
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
-    let joints = devices
-        .robot
-        .read_joints()
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
-    let points = read_five_points(devices, settings).await;
-    Ok((joints, points))
+    let moved = devices.robot.move_and_settle(&target).await;
+    if let Err(e) = &moved {
+        if may_still_move(e) {
+            let stop = match devices.robot.stop().await {
+                Ok(()) => "STOP was sent".to_string(),
+                Err(s) => format!("STOP could not be delivered: {s}"),
+            };
+            let reason = health.robot(moved).err().unwrap_or_default();
+            return Err(format!("{reason}; {stop}"));
+        }
+    }
+    health.robot(moved)?;
+    health.robot(devices.robot.read_joints().await)
 }
 
-/// One trigger, extracted to five points. A device failure is an `Err` of the outer
-/// function in the caller; a measurement that fails the extraction is `Err` here (retaken).
+/// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
+/// pauses); the inner one a measurement that fails the extraction (it is retaken).
 async fn read_five_points<R, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
-) -> Result<FivePoints, String> {
-    let reading = devices
-        .sensor
-        .trigger()
-        .await
-        .map_err(|e| format!("sensor: {e}"))?;
+) -> Result<Result<FivePoints, String>, String> {
+    let reading = health.sensor(devices.sensor.trigger().await)?;
     let extraction = match &reading {
         Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
         Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
     };
-    extraction
+    Ok(extraction
         .map(|e| e.points)
-        .map_err(|e| format!("profile {}: {e}", reading.frame_counter()))
+        .map_err(|e| format!("profile {}: {e}", reading.frame_counter())))
 }
 
 /// The quality gate: a jig pose from the five points whose two `h1` agree.
@@ -839,9 +1031,12 @@ fn mirror(p: &FivePoints) -> FivePoints {
     m
 }
 
-/// Measures pose `k` of the current placement: retakes up to the configured count, then skips.
+/// Measures pose `k` of the current placement: retakes up to the configured count, then skips
+/// or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
+/// been read and allows motion.
 async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
+    health: &mut Health,
     settings: &Settings,
     store: &Store,
     cur: &mut Current,
@@ -851,20 +1046,19 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();
-    let state = devices
-        .robot
-        .state()
-        .await
-        .map_err(|e| format!("robot: {e}"))?;
+    let at = |e: String| format!("pose {id}: {e}");
+    let state = health.robot(devices.robot.state().await).map_err(at)?;
     if let Some(problem) = state_problem(&state) {
-        return Err(problem);
+        return Err(at(problem));
     }
-    let (joints_deg, mut points) = move_and_measure(devices, settings, &q).await?;
+    let joints_deg = move_to_pose(devices, health, settings, &q)
+        .await
+        .map_err(at)?;
     let mut last_reason = String::new();
-    for attempt in 0..=settings.raw.campaign.retakes {
-        if attempt > 0 {
-            points = read_five_points(devices, settings).await;
-        }
+    for _attempt in 0..=settings.raw.campaign.retakes {
+        let points = read_five_points(devices, health, settings)
+            .await
+            .map_err(at)?;
         match gate(settings, &points) {
             Ok((_, labelled)) => {
                 let sample = Sample {
@@ -893,13 +1087,11 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
             Err(reason) => last_reason = reason,
         }
     }
-    if p == 0 && cur.dataset.data.samples.is_empty() && k == 0 {
-        return Ok(Next::Phase(
-            Phase::Failed,
-            Some(format!(
-                "preflight: the first pose does not see the jig: {last_reason}"
-            )),
-        ));
+    if let Some(pause) = gate_failure(cur, k, &last_reason) {
+        store
+            .save_record(&cur.record)
+            .map_err(|e| format!("{pause}; cannot persist the campaign: {e}"))?;
+        return Ok(Next::Phase(Phase::Paused, Some(pause)));
     }
     let skipped = SkippedPose {
         id: id.clone(),
@@ -915,6 +1107,45 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
         reason: last_reason,
     });
     Ok(Next::Stay)
+}
+
+/// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern
+/// that points at the cell pauses the campaign for the operator: the first pose of a placement
+/// (is the jig in place?) or a second pose in a row (is a string broken, the sensor dirty?).
+/// The pose before is then withdrawn from the skipped list so both are retaken on resume.
+/// Each pose pauses a campaign at most once: if it fails again after the operator has looked,
+/// it is skipped. Returns the pause reason, with the record updated.
+fn gate_failure(cur: &mut Current, k: usize, reason: &str) -> Option<String> {
+    let p = cur.record.placement;
+    let id = cur.record.sample_id(p, k);
+    if cur.record.gate_paused.contains(&id) {
+        return None;
+    }
+    let name = cur.record.plan[p].name.clone();
+    let placement_seen = cur.dataset.data.samples.iter().any(|s| s.placement == p);
+    let previous = (k > 0)
+        .then(|| cur.record.sample_id(p, k - 1))
+        .filter(|prev| {
+            !cur.record.gate_paused.contains(prev)
+                && cur.record.skipped.iter().any(|s| &s.id == prev)
+        });
+    let why = match (&previous, placement_seen) {
+        (_, false) => format!(
+            "pose {id}: the first pose of placement {name} does not see the jig ({reason}); \
+             check the jig and the sensor, then resume"
+        ),
+        (Some(prev), true) => format!(
+            "poses {prev} and {id} failed the quality gate in a row ({reason}); check the jig \
+             and the sensor, then resume (both are retaken)"
+        ),
+        (None, true) => return None,
+    };
+    if let Some(prev) = previous {
+        cur.record.skipped.retain(|s| s.id != prev);
+        cur.record.gate_paused.push(prev);
+    }
+    cur.record.gate_paused.push(id);
+    Some(why)
 }
 
 /// The current placement has no pose left: wait for the jig, or identify.

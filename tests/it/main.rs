@@ -1,5 +1,7 @@
 //! The one integration-test binary; each module covers one area.
-pub mod dataset_doc;
+mod daemon_e2e;
+mod daemon_harness;
+mod dataset_doc;
 mod five_point_sim;
 mod ml_cli;
 mod ml_coverage;
@@ -7,8 +9,9 @@ mod ml_validation;
 mod ml_vs_seed;
 mod mock_cell_doc;
 mod operator;
+mod power_loss;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;
-mod state_doc;
 mod solve_report_doc;
+mod state_doc;
