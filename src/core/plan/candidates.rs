@@ -16,6 +16,8 @@ pub struct CandidateSettings {
     pub range_rad: Vec<f64>,
     /// Candidates wanted.
     pub count: usize,
+    /// Fewest candidates that still make a plan (the poses to choose); fewer is an error.
+    pub required: usize,
     /// Draws tried before giving up (each must be inside the limits and visible).
     pub max_draws: usize,
     /// Joint limits, radians.
@@ -34,10 +36,12 @@ pub enum CandidateError {
     TaughtNotVisible(ViewProblem),
     #[error("the taught pose is outside the joint limits at joint {joint}")]
     TaughtOutsideLimits { joint: usize },
-    #[error("only {found} of {wanted} candidates are inside the limits and predicted to see all five strings after {draws} draws")]
+    #[error("no feasible candidate: none of {draws} draws around the taught pose is inside the limits and predicted to see all five strings (with the planning margins)")]
+    NoFeasibleCandidate { draws: usize },
+    #[error("only {found} candidates are inside the limits and predicted to see all five strings after {draws} draws; {required} are needed")]
     TooFewCandidates {
         found: usize,
-        wanted: usize,
+        required: usize,
         draws: usize,
     },
     #[error("bad candidate settings: {0}")]
@@ -74,6 +78,11 @@ pub fn predicted_view(
 
 /// Draws candidates uniformly around `taught_rad`: each inside the limits and predicted (by
 /// the nominal model, with margins) to see all five strings. The taught pose is not among them.
+///
+/// The taught pose itself is checked against the sensor's real field of view, not the shrunk
+/// one: it is measured whatever the plan, so it only has to see the jig. Stops at
+/// `settings.count` candidates or `settings.max_draws` draws; fewer than `settings.required`
+/// is an error.
 #[allow(clippy::too_many_arguments)]
 pub fn draw_candidates<R: Rng + ?Sized>(
     robot: &RobotModel,
@@ -104,9 +113,22 @@ pub fn draw_candidates<R: Rng + ?Sized>(
     if let Some(j) = inside(taught_rad) {
         return Err(CandidateError::TaughtOutsideLimits { joint: j + 1 });
     }
-    let fov = shrunk_fov(fov, settings.fov_margin_mm, settings.string_margin);
-    predicted_view(robot, t_flange_sensor, jig, t_base_jig, &fov, taught_rad)
+    if !(settings.fov_margin_mm.is_finite()
+        && settings.fov_margin_mm >= 0.0
+        && settings.string_margin.is_finite()
+        && settings.string_margin >= 0.0
+        && settings
+            .range_rad
+            .iter()
+            .all(|r| r.is_finite() && *r >= 0.0))
+    {
+        return Err(CandidateError::Settings(
+            "margins and ranges must be finite and not negative",
+        ));
+    }
+    predicted_view(robot, t_flange_sensor, jig, t_base_jig, fov, taught_rad)
         .map_err(CandidateError::TaughtNotVisible)?;
+    let fov = shrunk_fov(fov, settings.fov_margin_mm, settings.string_margin);
     let mut out = Vec::with_capacity(settings.count);
     let mut draws = 0;
     while out.len() < settings.count && draws < settings.max_draws {
@@ -121,10 +143,13 @@ pub fn draw_candidates<R: Rng + ?Sized>(
             out.push(q);
         }
     }
-    if out.len() < settings.count {
+    if out.is_empty() && settings.required > 0 {
+        return Err(CandidateError::NoFeasibleCandidate { draws });
+    }
+    if out.len() < settings.required {
         return Err(CandidateError::TooFewCandidates {
             found: out.len(),
-            wanted: settings.count,
+            required: settings.required,
             draws,
         });
     }

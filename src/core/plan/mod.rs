@@ -1,4 +1,21 @@
 //! Pose planning: candidate configurations around each taught pose, the selection that
 //! minimises the predicted uncertainty of the SCP, and the order that keeps travel short.
+//!
+//! - [`candidates`]: candidate poses within the limits that the nominal model predicts to see
+//!   all five strings with a margin; the short-travel order.
+//! - [`design`]: greedy + exchange selection, A-optimal (mm², angles at a lever arm) or
+//!   D_s-optimal, on whitened Jacobian blocks with the jig poses marginalised.
+//! - [`predict`]: the predicted std of every identified parameter, the conditioning, what the
+//!   poses cannot determine, the target check.
+//! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection.
 pub mod candidates;
 pub mod design;
+pub mod planner;
+pub mod predict;
+
+pub use design::Criterion;
+pub use planner::{
+    plan, Objective, PlacementRequest, Plan, PlanError, PlanOptions, PlanRequest, PlannedPlacement,
+    Prepared,
+};
+pub use predict::PlanPrediction;
