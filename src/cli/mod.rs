@@ -11,6 +11,7 @@ pub mod demo;
 mod jig_pose;
 pub mod ml_solve;
 pub mod mock_cell;
+pub mod plan;
 pub mod report;
 pub mod simulate;
 pub mod solve;
@@ -54,6 +55,8 @@ pub enum Command {
     MockCell(mock_cell::MockCellArgs),
     /// The whole system on the built-in simulated cell: mock devices, daemon, a full campaign.
     Demo(demo::DemoArgs),
+    /// Plan a configured campaign's poses and predict their accuracy, before anything moves.
+    Plan(plan::PlanArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -71,6 +74,8 @@ pub enum CliError {
     MockCell(#[from] mock_cell::MockCellCliError),
     #[error(transparent)]
     Demo(#[from] demo::DemoError),
+    #[error(transparent)]
+    Plan(#[from] plan::PlanCliError),
 }
 
 impl CliError {
@@ -82,6 +87,7 @@ impl CliError {
             CliError::Ctl(e) => e.exit_code(),
             CliError::MockCell(e) => e.exit_code(),
             CliError::Demo(e) => e.exit_code(),
+            CliError::Plan(e) => e.exit_code(),
         }
     }
 }
@@ -104,5 +110,6 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
         }
         Command::MockCell(args) => mock_cell::run(args, out).map_err(CliError::from),
         Command::Demo(args) => demo::run(args, out).map_err(CliError::from),
+        Command::Plan(args) => plan::run(args, out).map_err(CliError::from),
     }
 }

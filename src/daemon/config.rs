@@ -9,6 +9,7 @@
 use crate::core::fov::SensorFov;
 use crate::core::identify::ParamId;
 use crate::core::jig::{Jig, JigString, StringId};
+use crate::core::plan::PlanOptions;
 use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
 use crate::core::profile::ExtractionSettings;
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
@@ -41,6 +42,9 @@ pub struct RawConfig {
     pub campaign: CampaignDefaults,
     #[serde(default)]
     pub campaigns: BTreeMap<String, RawCampaign>,
+    /// How generated poses are chosen (`core::plan`).
+    #[serde(default)]
+    pub plan: PlanOptions,
     /// The simulated cell `mock-cell` and `demo` serve (absent: the built-in default cell).
     #[serde(default)]
     pub sim: Option<SimConfig>,
@@ -142,6 +146,9 @@ pub struct RawEstimator {
     pub params: Vec<String>,
     /// Preflight fails when the planned poses predict a worse SCP origin std than this, mm.
     pub target_sensor_std_mm: Option<f64>,
+    /// Measure anyway when the plan predicts a worse SCP origin std than the target (the
+    /// warning stays in the campaign's `plan.json`).
+    pub allow_poor_plan: bool,
 }
 
 impl Default for RawEstimator {
@@ -150,6 +157,7 @@ impl Default for RawEstimator {
             method: Method::Ml,
             params: Pose6::NAMES.iter().map(|s| s.to_string()).collect(),
             target_sensor_std_mm: None,
+            allow_poor_plan: false,
         }
     }
 }
@@ -210,6 +218,12 @@ pub struct RawGenerate {
     pub candidates: usize,
     #[serde(default)]
     pub seed: u64,
+    /// Where the jig sits as seen by the sensor at the taught pose (`t_sensor_jig`,
+    /// trans-rz-ry-rx, mm/deg), for planning before anything is measured. Absent: the built-in
+    /// simulated cell's placement of the same name (else index), else the jig centred in the
+    /// field of view at mid stand-off. The daemon replaces it by the measured pose.
+    #[serde(default)]
+    pub t_sensor_jig_at_taught: Option<Pose6>,
 }
 
 fn default_candidates() -> usize {
@@ -231,6 +245,7 @@ pub struct GenerateSettings {
     pub count: usize,
     pub candidates: usize,
     pub seed: u64,
+    pub t_sensor_jig_at_taught: Option<Pose6>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -578,6 +593,9 @@ impl Settings {
                 ));
             }
         }
+        raw.plan
+            .validate()
+            .map_err(|m| (FieldPath::at(&[key("plan")]), m.to_string()))?;
         if !(raw.campaign.max_h1_disagreement_mm.is_finite()
             && raw.campaign.max_h1_disagreement_mm > 0.0)
         {
@@ -731,6 +749,11 @@ fn campaign_from_raw(
                         ),
                     ));
                 }
+                if g.t_sensor_jig_at_taught.is_some_and(|p| !p.is_finite()) {
+                    let mut j = f.clone();
+                    j.push(key("t_sensor_jig_at_taught"));
+                    return Err((FieldPath(j), "all six numbers must be finite".into()));
+                }
                 PoseSource::Generated(GenerateSettings {
                     taught_deg: g.taught.clone(),
                     moved_joints: g.moved_joints.clone(),
@@ -738,6 +761,7 @@ fn campaign_from_raw(
                     count: g.count,
                     candidates: g.candidates,
                     seed: g.seed,
+                    t_sensor_jig_at_taught: g.t_sensor_jig_at_taught,
                 })
             }
             _ => {

@@ -5,6 +5,7 @@
 //! - [`config`]: the TOML configuration, parsed then validated.
 //! - [`store`]: the state directory: campaigns, calibrations, the active calibration.
 //! - [`atomic`]: crash-safe file replacement used by every persisted file.
+//! - [`plan`]: the pose planner on a configured campaign (`scpcal plan`, preflight, generated poses).
 pub mod api;
 pub mod atomic;
 pub mod config;
@@ -12,5 +13,6 @@ pub mod engine;
 pub mod handle;
 pub mod identify;
 pub mod operator;
+pub mod plan;
 pub mod service;
 pub mod store;

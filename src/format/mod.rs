@@ -1,2 +1,3 @@
 //! File formats.
 pub mod dataset;
+pub mod plan;
