@@ -330,11 +330,13 @@ pub fn load(path: &Path) -> Result<Settings, ConfigError> {
 
 /// Parses and validates configuration text; `file` names it in errors.
 pub fn parse(text: &str, file: &str) -> Result<Settings, ConfigError> {
+    // Fields and messages can quote the file's own keys and names: clipped, so that a
+    // mangled file cannot make an error (and the log line showing it) as long as itself.
     let invalid = |line: usize, field: String, message: String| ConfigError::Invalid {
         file: file.to_string(),
         line,
-        field,
-        message,
+        field: clip(&field, 200),
+        message: clip(&message, 500),
     };
     let doc = toml_edit::ImDocument::parse(text).map_err(|e| {
         let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(0);
@@ -354,6 +356,14 @@ pub fn parse(text: &str, file: &str) -> Result<Settings, ConfigError> {
             .unwrap_or(0);
         invalid(line, path.to_string(), message)
     })
+}
+
+/// At most `max` characters of `text`.
+fn clip(text: &str, max: usize) -> String {
+    match text.char_indices().nth(max) {
+        Some((end, _)) => format!("{}...", &text[..end]),
+        None => text.to_owned(),
+    }
 }
 
 fn first_line(s: &str) -> String {

@@ -353,16 +353,19 @@ fn check_size(len: usize) -> Result<(), DatasetError> {
 /// Maps a serde_json error to ours, keeping the field path when there is one.
 fn from_json_error(path: String, e: &serde_json::Error) -> DatasetError {
     let (line, column) = (e.line(), e.column());
+    // Paths and serde's messages quote the file's own keys: a hostile file must not make
+    // the error as long as itself.
     let path = if path.is_empty() || path == "." {
         None
     } else {
-        Some(path)
+        Some(truncate(&path, 200))
     };
     let text = e.to_string();
-    let message = text
-        .strip_suffix(&format!(" at line {line} column {column}"))
-        .unwrap_or(&text)
-        .to_string();
+    let message = truncate(
+        text.strip_suffix(&format!(" at line {line} column {column}"))
+            .unwrap_or(&text),
+        300,
+    );
     match e.classify() {
         serde_json::error::Category::Eof => DatasetError::Truncated { line, column },
         serde_json::error::Category::Syntax | serde_json::error::Category::Io => {

@@ -1,5 +1,6 @@
 //! The one integration-test binary; each module covers one area.
 mod dataset_doc;
+mod decoders;
 mod five_point_sim;
 mod ml_cli;
 mod ml_coverage;

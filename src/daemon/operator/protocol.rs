@@ -374,7 +374,9 @@ pub fn parse_request(line: &[u8]) -> Result<Request, RequestError> {
 fn parse_command(name: &str, object: Map<String, Value>) -> Result<Command, String> {
     let given: Vec<String> = object.keys().cloned().collect();
     let command: Command =
-        serde_json::from_value(Value::Object(object)).map_err(|e| format!("{name}: {e}"))?;
+        // serde quotes unknown field names whole: clipped like every echo of client text.
+        serde_json::from_value(Value::Object(object))
+            .map_err(|e| format!("{name}: {}", clip(&e.to_string(), 200)))?;
     let known = match serde_json::to_value(&command) {
         Ok(Value::Object(map)) => map,
         _ => Map::new(),

@@ -1,0 +1,281 @@
+//! The bodies of the fuzz targets: one function per decoder that takes any bytes, feeds them
+//! to the decoder the way the daemon does, and panics if an invariant breaks (a panic inside
+//! the decoder is of course also a failure).
+//!
+//! The same file is compiled into the proptests (`tests/it/decoders.rs`, run by CI on stable)
+//! and into the cargo-fuzz targets (`fuzz/fuzz_targets/*.rs`, `#[path]`-included), so the
+//! coverage-guided fuzzer and the test suite check exactly the same things.
+//!
+//! Invariants, for every decoder:
+//! - no panic, whatever the bytes;
+//! - bounded buffers: a stream decoder never holds more than its cap plus one read;
+//! - every refusal is an error whose text is non-empty (and, where it echoes input, bounded);
+//! - what is accepted survives a write-read round trip (the daemon writes what it read).
+
+use bytes::BytesMut;
+use scpcal::daemon::config;
+use scpcal::daemon::operator::protocol::{parse_request, ErrorCode};
+use scpcal::devices::robot::codec::{
+    check_line, HostCodec, LineCodec, RobotSideCodec, MAX_LINE_LEN,
+};
+use scpcal::devices::robot::message::{Frame, Reply, Request};
+use scpcal::devices::sensor::codec::{SensorCodec, MAX_FRAME_LEN};
+use scpcal::format::dataset::Dataset;
+use std::fmt::Display;
+use tokio_util::codec::{Decoder, Encoder};
+
+/// The longest error text a decoder may produce for hostile input: errors go to logs and to
+/// operators, so an attacker must not be able to make them arbitrarily long.
+pub const MAX_ERROR_TEXT: usize = 2048;
+
+fn assert_error_text(error: &impl Display, what: &str) {
+    let text = error.to_string();
+    assert!(!text.trim().is_empty(), "{what}: empty error text");
+    assert!(
+        text.len() <= MAX_ERROR_TEXT,
+        "{what}: error text of {} bytes: {}...",
+        text.len(),
+        &text[..text.char_indices().nth(200).map_or(text.len(), |(i, _)| i)]
+    );
+}
+
+/// Splits `data` into the chunks a socket might deliver: the first byte picks the chunk size
+/// (1..=256), so the fuzzer explores byte-at-a-time delivery as well as large reads.
+fn chunks(data: &[u8]) -> (usize, std::slice::Chunks<'_, u8>) {
+    let (size, rest) = match data.split_first() {
+        Some((&b, rest)) => (usize::from(b) + 1, rest),
+        None => (1, data),
+    };
+    (size, rest.chunks(size))
+}
+
+/// `protocol/robot.md`: the line framing and both message directions.
+pub fn robot_codec(data: &[u8]) {
+    let (size, pieces) = chunks(data);
+    let mut lines = LineCodec::default();
+    let mut host = HostCodec::default();
+    let mut robot = RobotSideCodec::default();
+    let (mut a, mut b, mut c) = (BytesMut::new(), BytesMut::new(), BytesMut::new());
+    let mut line_items = Vec::new();
+    let mut host_items = 0usize;
+    for piece in pieces {
+        for buf in [&mut a, &mut b, &mut c] {
+            buf.extend_from_slice(piece);
+        }
+        while let Some(item) = lines
+            .decode(&mut a)
+            .expect("bad data is an item, not an error")
+        {
+            line_items.push(item);
+        }
+        while let Some(item) = host.decode(&mut b).expect("bad data is an item") {
+            check_frame_item(&item, "host");
+            host_items += 1;
+        }
+        while let Some(item) = robot.decode(&mut c).expect("bad data is an item") {
+            check_frame_item(&item, "robot side");
+        }
+        for buf in [&a, &b, &c] {
+            assert!(
+                buf.len() <= MAX_LINE_LEN + 1 + size,
+                "robot codec holds {} bytes (cap {MAX_LINE_LEN} + one read of {size})",
+                buf.len()
+            );
+        }
+    }
+    while let Some(item) = lines.decode_eof(&mut a).expect("eof") {
+        line_items.push(item);
+    }
+    while let Some(item) = host.decode_eof(&mut b).expect("eof") {
+        check_frame_item(&item, "host");
+        host_items += 1;
+    }
+    while let Some(item) = robot.decode_eof(&mut c).expect("eof") {
+        check_frame_item(&item, "robot side");
+    }
+    assert!(
+        a.is_empty() && b.is_empty() && c.is_empty(),
+        "bytes left after eof"
+    );
+    // The typed codecs see exactly the lines the line codec sees.
+    assert_eq!(
+        host_items,
+        line_items.len(),
+        "host codec and line codec disagree"
+    );
+    for item in &line_items {
+        match item {
+            Ok(body) => {
+                // A body that passed the checks is sendable again, byte for byte.
+                let mut out = BytesMut::new();
+                scpcal::devices::robot::codec::encode_line(body, &mut out)
+                    .expect("an accepted body can be sent again");
+                assert_eq!(check_line(&out[..out.len() - 1]), Ok(body.as_str()));
+            }
+            Err(e) => assert_error_text(e, "robot line"),
+        }
+    }
+    // The whole input as one line, and as a body, straight to the parsers.
+    if let Err(e) = check_line(data) {
+        assert_error_text(&e, "robot check_line");
+    }
+    let text = String::from_utf8_lossy(data);
+    if let Err(e) = Frame::<Request>::parse_body(&text) {
+        assert_error_text(&e, "robot request body");
+    }
+    if let Err(e) = Frame::<Reply>::parse_body(&text) {
+        assert_error_text(&e, "robot reply body");
+    }
+}
+
+fn check_frame_item<M: scpcal::devices::robot::message::WireMessage>(
+    item: &Result<Frame<M>, scpcal::devices::robot::codec::FrameError>,
+    side: &str,
+) {
+    if let Err(e) = item {
+        assert_error_text(e, side);
+    }
+}
+
+/// `protocol/sensor.md`: binary frames with a declared length.
+pub fn sensor_codec(data: &[u8]) {
+    let (size, pieces) = chunks(data);
+    let mut codec = SensorCodec::new();
+    let mut buf = BytesMut::new();
+    let mut messages = Vec::new();
+    let mut fed = 0usize;
+    for piece in pieces {
+        buf.extend_from_slice(piece);
+        fed += piece.len();
+        loop {
+            match codec.decode(&mut buf) {
+                Ok(Some(message)) => messages.push(message),
+                Ok(None) => break,
+                Err(e) => panic!("the sensor decoder must not fail on data: {e}"),
+            }
+        }
+        // Waiting for a body happens only for a header that is possible, so never for more
+        // than the largest frame, whatever length a header declares.
+        assert!(
+            buf.len() < MAX_FRAME_LEN,
+            "sensor codec holds {} bytes waiting (largest frame {MAX_FRAME_LEN})",
+            buf.len()
+        );
+        assert!(
+            buf.capacity() <= 2 * (MAX_FRAME_LEN + size) + 64,
+            "sensor codec reserved {} bytes",
+            buf.capacity()
+        );
+    }
+    loop {
+        match codec.decode_eof(&mut buf) {
+            Ok(Some(message)) => messages.push(message),
+            Ok(None) => break,
+            Err(e) => panic!("the sensor decoder must not fail at eof: {e}"),
+        }
+    }
+    assert!(buf.is_empty(), "{} bytes left after eof", buf.len());
+    let stats = codec.stats();
+    assert_eq!(stats.frames, messages.len() as u64);
+    let mut decoded_bytes = 0usize;
+    for message in &messages {
+        // Whatever was accepted is a message the encoder can write, and it reads back the same.
+        let mut out = BytesMut::new();
+        SensorCodec::new()
+            .encode(message, &mut out)
+            .unwrap_or_else(|e| panic!("accepted {} cannot be re-encoded: {e}", message.name()));
+        decoded_bytes += out.len();
+        let back = SensorCodec::new().decode(&mut out).expect("re-decode");
+        assert_eq!(
+            back.as_ref(),
+            Some(message),
+            "round trip of {}",
+            message.name()
+        );
+    }
+    // Every byte is accounted for: dropped while scanning, or part of a frame.
+    if stats.malformed == 0 {
+        assert_eq!(
+            stats.skipped_bytes as usize + decoded_bytes,
+            fed,
+            "bytes fed vs skipped + decoded ({stats:?})"
+        );
+    }
+}
+
+/// `protocol/operator.md`: one request line.
+pub fn operator_request(data: &[u8]) {
+    match parse_request(data) {
+        Ok(request) => {
+            // The line the client library would send for it reads back as the same request.
+            let line = request.to_line();
+            let back = parse_request(&line[..line.len() - 1])
+                .unwrap_or_else(|e| panic!("re-encoded request refused: {:?}", e.error));
+            assert_eq!(back, request, "round trip");
+        }
+        Err(e) => {
+            assert!(
+                matches!(
+                    e.error.code,
+                    ErrorCode::InvalidUtf8
+                        | ErrorCode::BadJson
+                        | ErrorCode::BadRequest
+                        | ErrorCode::UnknownCommand
+                ),
+                "a parse error with code {:?}",
+                e.error.code
+            );
+            assert_error_text(&e.error.message, "operator request");
+            // The error reply is itself one valid JSON line.
+            let reply = e.into_reply().to_line();
+            assert_eq!(reply.iter().filter(|&&b| b == b'\n').count(), 1);
+            serde_json::from_slice::<serde_json::Value>(&reply).expect("error reply is JSON");
+        }
+    }
+}
+
+/// `protocol/dataset.md`: a whole dataset file.
+pub fn dataset(data: &[u8]) {
+    match Dataset::from_json_bytes(data) {
+        Ok(dataset) => {
+            // The daemon writes what it read (a resumed campaign): that file must read again.
+            let text = dataset
+                .to_json_string()
+                .expect("an accepted dataset can be written");
+            let again = Dataset::from_json_str(&text)
+                .unwrap_or_else(|e| panic!("a written dataset is refused: {e}"));
+            assert_eq!(again.data.samples.len(), dataset.data.samples.len());
+            assert_eq!(again.data.placements, dataset.data.placements);
+        }
+        Err(e) => assert_error_text(&e, "dataset"),
+    }
+}
+
+/// The daemon's configuration file (`config/scpcal.toml`).
+pub fn config(data: &[u8]) {
+    const FILE: &str = "fuzz.toml";
+    let Ok(text) = std::str::from_utf8(data) else {
+        // `config::load` refuses non-UTF-8 before parsing; parse the readable part instead.
+        let valid = std::str::from_utf8(data)
+            .map_err(|e| e.valid_up_to())
+            .unwrap_err();
+        return config(&data[..valid]);
+    };
+    match config::parse(text, FILE) {
+        Ok(settings) => {
+            // A valid file names a default campaign that exists.
+            assert!(settings
+                .campaigns
+                .contains_key(&settings.raw.campaign.default));
+        }
+        Err(e) => {
+            assert_error_text(&e, "config");
+            let shown = e.to_string();
+            assert!(shown.starts_with(FILE), "the error names the file: {shown}");
+            if let config::ConfigError::Invalid { line, .. } = e {
+                let lines = text.lines().count().max(1);
+                assert!(line <= lines + 1, "line {line} of a {lines}-line file");
+            }
+        }
+    }
+}
