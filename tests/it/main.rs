@@ -2,6 +2,8 @@
 mod dataset_doc;
 mod decoders;
 mod five_point_sim;
+mod hostile;
+mod live_daemon;
 mod ml_cli;
 mod ml_coverage;
 mod ml_validation;

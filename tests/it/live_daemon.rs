@@ -1,0 +1,256 @@
+//! The whole daemon in-process against a mock cell, as `scpcal demo` runs it: the mock serves
+//! the robot and sensor protocols on 127.0.0.1, `service::run_on` drives them over those real
+//! sockets, and an operator client runs the default campaign through the operator port.
+//!
+//! Shared by `tests/it/hostile.rs` and the load bench (`benches/load.rs`, `#[path]`-included),
+//! so both measure and attack exactly the same daemon.
+
+use scpcal::daemon::api::{Command, Event, Phase};
+use scpcal::daemon::config::{RawConfig, Settings};
+use scpcal::daemon::operator::protocol::StreamLine;
+use scpcal::daemon::operator::{OperatorClient, OperatorConfig, Token};
+use scpcal::daemon::service;
+use scpcal::devices::robot::LinkConfig;
+use scpcal::mock::cell::{MockCell, MockCellConfig};
+use serde_json::Value;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+
+/// The documented example configuration: its default campaign is the seed's 3 x 7 poses.
+pub const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
+
+/// How the cell and the daemon are set up.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub seed: u64,
+    /// Joint speed of the mock controller at 100 %, deg/s.
+    pub joint_speed_deg_s: f64,
+    pub settle_error_deg: f64,
+    /// The robot link's settle criteria (`[links.robot.settle]`).
+    pub consecutive_reads: u32,
+    pub poll_interval_ms: u64,
+    pub operator: OperatorConfig,
+    /// Written to a 0600 file and configured as `operator.token_file`.
+    pub token: Option<String>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            seed: 1,
+            joint_speed_deg_s: 3000.0,
+            settle_error_deg: 0.002,
+            consecutive_reads: 3,
+            poll_interval_ms: 20,
+            operator: OperatorConfig {
+                listen: "127.0.0.1:0".parse().expect("address"),
+                ..OperatorConfig::default()
+            },
+            token: None,
+        }
+    }
+}
+
+/// A running cell and daemon. Dropping it stops the daemon's tasks with the runtime.
+pub struct LiveDaemon {
+    pub cell: MockCell,
+    pub addr: SocketAddr,
+    pub token: Option<Token>,
+    pub state: tempfile::TempDir,
+    stop: watch::Sender<bool>,
+    task: JoinHandle<Result<(), service::ServeError>>,
+}
+
+impl LiveDaemon {
+    pub async fn start(options: &Options) -> LiveDaemon {
+        let mut cell_config = MockCellConfig::default();
+        cell_config.sim.seed = options.seed;
+        cell_config.sensor.seed = options.seed;
+        cell_config.max_joint_speed_deg_s = options.joint_speed_deg_s;
+        cell_config.settle_error_deg = options.settle_error_deg;
+        let cell = MockCell::start(&cell_config).await.expect("mock cell");
+        let state = tempfile::tempdir().expect("state directory");
+        let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).expect("example config");
+        raw.links.robot.link = LinkConfig::Tcp {
+            address: cell.robot_addr().to_string(),
+        };
+        raw.links.robot.settle.consecutive_reads = options.consecutive_reads;
+        raw.links.robot.settle.poll_interval_ms = options.poll_interval_ms;
+        raw.links.sensor.address = cell.sensor_addr().to_string();
+        raw.state.directory = state.path().join("state");
+        raw.operator = options.operator.clone();
+        let mut token = None;
+        if let Some(text) = &options.token {
+            let path = state.path().join("operator.token");
+            write_private(&path, text);
+            raw.operator.token_file = Some(path.clone());
+            token = Some(Token::load_file(&path).expect("token file"));
+        }
+        raw.sim = Some(cell_config.sim.clone());
+        let config_text = toml::to_string(&raw).expect("config text");
+        let settings = Arc::new(
+            Settings::from_raw(raw).unwrap_or_else(|(path, m)| panic!("config {path}: {m}")),
+        );
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let addr = listener.local_addr().expect("address");
+        let (stop, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(service::run_on(settings, config_text, listener, stop_rx));
+        LiveDaemon {
+            cell,
+            addr,
+            token,
+            state,
+            stop,
+            task,
+        }
+    }
+
+    /// A client on the operator port, with the token when one is configured.
+    pub async fn client(&self) -> OperatorClient {
+        OperatorClient::connect(self.addr)
+            .await
+            .expect("operator connection")
+            .with_token(self.token.clone())
+    }
+
+    /// Stops the daemon and waits for it (bounded).
+    pub async fn stop(self) {
+        let _ = self.stop.send(true);
+        let outcome = tokio::time::timeout(Duration::from_secs(15), self.task).await;
+        match outcome {
+            Ok(Ok(Ok(()))) => {}
+            Ok(Ok(Err(e))) => panic!("the daemon failed: {e}"),
+            Ok(Err(e)) => panic!("the daemon task: {e}"),
+            Err(_) => panic!("the daemon did not stop within 15 s"),
+        }
+    }
+}
+
+#[cfg(unix)]
+fn write_private(path: &std::path::Path, text: &str) {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(path)
+        .expect("token file");
+    writeln!(file, "{text}").expect("write token");
+}
+
+#[cfg(not(unix))]
+fn write_private(path: &std::path::Path, text: &str) {
+    std::fs::write(path, format!("{text}\n")).expect("token file");
+}
+
+/// How a campaign ended, as the operator saw it.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub campaign: String,
+    pub phase: Phase,
+    pub samples: usize,
+    pub planned: usize,
+    /// `pose: reason` of every pose given up.
+    pub skipped: Vec<String>,
+    /// From `start` to the last sample saved.
+    pub measuring: Duration,
+    /// From `start` to `awaiting_decision` (or the end).
+    pub total: Duration,
+    /// The `result` command's answer, when the campaign got that far.
+    pub result: Option<Value>,
+}
+
+/// Runs the default campaign to its decision point: start, move the jig in the mock cell when
+/// asked and `continue`. `progress` follows the saved sample count as it happens.
+///
+/// Each command goes on a fresh connection, as `scpcal ctl` sends it: a connection kept open
+/// while the campaign measures would meet the idle timeout.
+pub async fn run_campaign(daemon: &LiveDaemon, progress: &AtomicUsize) -> Outcome {
+    let mut events = daemon.client().await.subscribe().await.expect("subscribe");
+    let started_at = Instant::now();
+    let started = daemon
+        .client()
+        .await
+        .call(Command::Start { campaign: None })
+        .await
+        .expect("start");
+    let campaign = started["campaign"].as_str().unwrap_or_default().to_owned();
+    let mut outcome = Outcome {
+        campaign: campaign.clone(),
+        phase: Phase::Preflight,
+        samples: 0,
+        planned: 0,
+        skipped: Vec::new(),
+        measuring: Duration::ZERO,
+        total: Duration::ZERO,
+        result: None,
+    };
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+    loop {
+        let line = tokio::time::timeout_at(deadline, events.next())
+            .await
+            .expect("the campaign did not finish within 120 s")
+            .expect("event stream")
+            .expect("the daemon closed the event stream");
+        let StreamLine::Engine(event) = line else {
+            continue;
+        };
+        match event {
+            Event::Sample {
+                campaign: c,
+                samples,
+                planned,
+                ..
+            } if c == campaign => {
+                outcome.samples = samples;
+                outcome.planned = planned;
+                outcome.measuring = started_at.elapsed();
+                progress.store(samples, Ordering::SeqCst);
+            }
+            Event::Skipped {
+                campaign: c,
+                pose,
+                reason,
+            } if c == campaign => outcome.skipped.push(format!("{pose}: {reason}")),
+            Event::Phase {
+                campaign: c, phase, ..
+            } if c == campaign => {
+                outcome.phase = phase;
+                match phase {
+                    Phase::WaitingForJig => {
+                        daemon.cell.next_placement().expect("a next placement");
+                        daemon
+                            .client()
+                            .await
+                            .call(Command::Continue)
+                            .await
+                            .expect("continue");
+                    }
+                    Phase::AwaitingDecision => break,
+                    p if p.is_terminal() || p == Phase::Paused => break,
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+    }
+    outcome.total = started_at.elapsed();
+    if outcome.phase == Phase::AwaitingDecision {
+        outcome.result = Some(
+            daemon
+                .client()
+                .await
+                .call(Command::Result { campaign: None })
+                .await
+                .expect("result"),
+        );
+    }
+    outcome
+}
