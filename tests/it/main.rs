@@ -2,7 +2,10 @@
 mod daemon_e2e;
 mod daemon_harness;
 mod dataset_doc;
+mod decoders;
 mod five_point_sim;
+mod hostile;
+mod live_daemon;
 mod ml_cli;
 mod ml_coverage;
 mod ml_validation;
