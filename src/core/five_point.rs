@@ -638,7 +638,7 @@ fn choose_hypothesis(
 fn index_of_best(hypotheses: &[Hypothesis], keep: impl Fn(&Hypothesis) -> bool) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (i, h) in hypotheses.iter().enumerate() {
-        if keep(h) && best.map_or(true, |b| h.disagreement < hypotheses[b].disagreement) {
+        if keep(h) && best.is_none_or(|b| h.disagreement < hypotheses[b].disagreement) {
             best = Some(i);
         }
     }
