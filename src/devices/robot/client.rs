@@ -406,9 +406,12 @@ impl<C: Connector> RobotClient<C> {
         }
     }
 
-    /// Checks limits (no I/O), then the controller state, then sends the MOVE once.
+    /// Checks limits (no I/O) on the target and on the target as the wire rounds it, then the
+    /// controller state, then sends the MOVE once.
     pub async fn move_to(&mut self, target: &MoveTarget) -> Result<(), RobotError> {
         self.limits.check(target)?;
+        let sent = target.as_sent();
+        self.limits.check(&sent)?;
         let state = self.state().await?;
         if let Some(reason) = NotReady::of(&state) {
             return Err(RobotError::NotReady(reason));
@@ -418,8 +421,8 @@ impl<C: Connector> RobotClient<C> {
             return Err(self.disconnected("link lost before MOVE was sent"));
         }
         let request = Request::MoveTo {
-            speed_pct: target.speed_pct,
-            joints_deg: target.joints_deg.clone(),
+            speed_pct: sent.speed_pct,
+            joints_deg: sent.joints_deg,
         };
         match self.exchange(&request).await {
             Ok(Reply::Ok) => Ok(()),

@@ -4,7 +4,7 @@
 //! plan (a typo in a pose file, a planner bug) must be stopped by the host with a named
 //! error, not discovered as a controller fault after the robot has started moving.
 
-use super::message::MAX_AXES;
+use super::message::{as_sent, JOINT_DECIMALS, MAX_AXES, SPEED_DECIMALS};
 use thiserror::Error;
 
 /// A joint-space target: degrees per axis, speed in percent of the controller's maximum
@@ -13,6 +13,22 @@ use thiserror::Error;
 pub struct MoveTarget {
     pub joints_deg: Vec<f64>,
     pub speed_pct: f64,
+}
+
+impl MoveTarget {
+    /// The target as the controller will read it: `MOVE` rounds to its decimals, which can
+    /// carry a target a hair inside a limit to a hair outside it. The limits are checked on
+    /// this too.
+    pub fn as_sent(&self) -> MoveTarget {
+        MoveTarget {
+            joints_deg: self
+                .joints_deg
+                .iter()
+                .map(|j| as_sent(*j, JOINT_DECIMALS))
+                .collect(),
+            speed_pct: as_sent(self.speed_pct, SPEED_DECIMALS),
+        }
+    }
 }
 
 /// Joint limits and a speed cap supplied by the caller (from the cell configuration).
@@ -176,6 +192,30 @@ mod tests {
                 Err(LimitError::SpeedOutOfRange { .. })
             ));
         }
+    }
+
+    #[test]
+    fn the_rounded_wire_value_is_what_counts() {
+        let l = MotionLimits {
+            joint_min_deg: vec![0.0],
+            joint_max_deg: vec![210.349362],
+            max_speed_pct: 25.006,
+        };
+        let inside = target(vec![210.349362], 25.0);
+        assert_eq!(l.check(&inside), Ok(()));
+        // 210.349362 goes out as 210.3494, above the limit.
+        assert!(matches!(
+            l.check(&inside.as_sent()),
+            Err(LimitError::JointOutOfRange { value_deg, .. }) if value_deg == 210.3494
+        ));
+        // 25.006 % goes out as 25.01 %, above the cap.
+        let fast = target(vec![1.0], 25.006);
+        assert_eq!(l.check(&fast), Ok(()));
+        assert!(l.check(&fast.as_sent()).is_err());
+        assert_eq!(
+            target(vec![1.23456], 10.0).as_sent().joints_deg,
+            vec![1.2346]
+        );
     }
 
     #[test]

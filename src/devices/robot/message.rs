@@ -321,11 +321,21 @@ fn no_args(verb: &'static str, args: &[&str]) -> Result<(), ParseError> {
     }
 }
 
+/// Decimals a `MOVE` carries: joints to 0.0001 deg, finer than any industrial encoder
+/// reports, and the speed to 0.01 %.
+pub const JOINT_DECIMALS: usize = 4;
+pub const SPEED_DECIMALS: usize = 2;
+
 fn write_joints(out: &mut String, joints_deg: &[f64]) {
     for j in joints_deg {
-        // 4 decimals = 0.0001 deg, finer than any industrial encoder reports.
-        let _ = write!(out, " {j:.4}");
+        let _ = write!(out, " {j:.JOINT_DECIMALS$}");
     }
+}
+
+/// `value` as the robot side reads it back after it was written with `decimals` decimals
+/// (NaN when it cannot be written as a plain decimal).
+pub fn as_sent(value: f64, decimals: usize) -> f64 {
+    parse_decimal(&format!("{value:.decimals$}")).unwrap_or(f64::NAN)
 }
 
 impl WireMessage for Request {
@@ -336,7 +346,7 @@ impl WireMessage for Request {
             joints_deg,
         } = self
         {
-            let _ = write!(out, " {speed_pct:.2}");
+            let _ = write!(out, " {speed_pct:.SPEED_DECIMALS$}");
             write_joints(out, joints_deg);
         }
     }
