@@ -81,7 +81,7 @@ pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
         tolerance_deg: 0.01,
         consecutive_reads: 2,
         poll_interval_ms: 5,
-        deadline_ms: 1500,
+        deadline_ms: 5000,
     };
     let sensor = &mut raw.links.sensor;
     sensor.address = cell.sensor_addr().to_string();

@@ -7,6 +7,7 @@ mod ml_cli;
 mod ml_coverage;
 mod ml_validation;
 mod ml_vs_seed;
+mod motion_safety;
 mod operator;
 mod power_loss;
 mod robot_link;
