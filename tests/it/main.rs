@@ -2,6 +2,7 @@
 mod daemon_e2e;
 mod daemon_harness;
 mod dataset_doc;
+mod faults;
 mod five_point_sim;
 mod ml_cli;
 mod ml_coverage;
