@@ -55,6 +55,25 @@ impl Current {
         self.has_sample(id) || self.record.skipped.iter().any(|s| s.id == id)
     }
 
+    /// Whether the current placement is generated, has its taught pose measured, and still
+    /// lacks the poses the planner adds (`daemon::plan`).
+    fn needs_plan(&self, settings: &Settings) -> bool {
+        let p = self.record.placement;
+        let Some(PoseSource::Generated(g)) = settings
+            .campaigns
+            .get(&self.record.name)
+            .and_then(|c| c.get(p))
+            .map(|s| &s.poses)
+        else {
+            return false;
+        };
+        self.record
+            .plan
+            .get(p)
+            .is_some_and(|pl| pl.poses_deg.len() < g.count)
+            && self.dataset.data.samples_of(p).next().is_some()
+    }
+
     /// The next pose of the current placement not yet measured or skipped.
     fn next_pose(&self) -> Option<usize> {
         let p = self.record.placement;
@@ -251,11 +270,15 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let outcome = match cur.record.phase {
             Phase::Preflight => {
                 race(
-                    preflight(&mut self.devices, &settings, cur),
+                    preflight(&mut self.devices, &settings, &self.store, cur),
                     &mut inbox.commands,
                     &passive,
                 )
                 .await
+            }
+            Phase::Measuring if cur.needs_plan(&settings) => {
+                let step = plan_placement(settings.clone(), &self.store, cur);
+                race(step, &mut inbox.commands, &passive).await
             }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
@@ -691,10 +714,12 @@ fn calibration_record(
 }
 
 /// Device state before the first move: reachable, servo on, no e-stop, no fault; every planned
-/// pose inside the limits. The first pose's measurement then proves the jig is in view.
+/// pose inside the limits; the predicted accuracy of the plan reaches the target. The first
+/// pose's measurement then proves the jig is in view.
 async fn preflight<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
-    settings: &Settings,
+    settings: &Arc<Settings>,
+    store: &Store,
     cur: &mut Current,
 ) -> Result<Next, String> {
     let identity = devices
@@ -743,7 +768,105 @@ async fn preflight<R: RobotController, S: LineSensor>(
             }
         }
     }
+    if let Some(reason) = preflight_plan(settings.clone(), store, cur).await? {
+        return Ok(Next::Phase(
+            Phase::Failed,
+            Some(format!("preflight: {reason}")),
+        ));
+    }
     Ok(Next::Phase(Phase::Measuring, None))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Pose planning (`daemon::plan`): the a-priori plan at preflight, and the poses of each
+// generated placement once its taught pose has located the jig. Both run on a blocking thread.
+
+/// Plans the whole campaign with the assumed jig poses and stores it as `plan.json`; returns a
+/// reason to refuse the campaign when the prediction misses `estimator.target_sensor_std_mm`
+/// (or cannot be made while a target is set), unless `estimator.allow_poor_plan`.
+async fn preflight_plan(
+    settings: Arc<Settings>,
+    store: &Store,
+    cur: &Current,
+) -> Result<Option<String>, String> {
+    let name = cur.record.name.clone();
+    let poses: Vec<Vec<Vec<f64>>> = cur
+        .record
+        .plan
+        .iter()
+        .map(|p| p.poses_deg.clone())
+        .collect();
+    let s = settings.clone();
+    let job = tokio::task::spawn_blocking(move || {
+        super::plan::plan_campaign(&s, &name, Some(&poses), None, "preflight")
+    });
+    let strict = settings.raw.estimator.target_sensor_std_mm.is_some()
+        && !settings.raw.estimator.allow_poor_plan;
+    match job.await {
+        Ok(Ok(planned)) => {
+            store
+                .save_plan(&cur.record.id, &planned.file)
+                .map_err(|e| format!("cannot save the plan: {e}"))?;
+            Ok(planned.refusal(&settings))
+        }
+        // Without a target the a-priori plan is information only: the jig poses it assumes
+        // are guesses, and the real plan is made once each taught pose has been measured.
+        Ok(Err(e)) if strict => Ok(Some(format!(
+            "cannot predict whether the poses reach the target accuracy: {e}"
+        ))),
+        Ok(Err(_)) => Ok(None),
+        Err(e) => Err(format!("the planner crashed: {e}")),
+    }
+}
+
+/// Chooses the remaining poses of the current (generated) placement from its measured taught
+/// pose, appends them to the record and stores the plan; fails the campaign when no plan can
+/// be made or it misses the target accuracy (unless allowed).
+async fn plan_placement(
+    settings: Arc<Settings>,
+    store: &Store,
+    cur: &mut Current,
+) -> Result<Next, String> {
+    let p = cur.record.placement;
+    let name = cur.record.name.clone();
+    let poses: Vec<Vec<Vec<f64>>> = cur
+        .record
+        .plan
+        .iter()
+        .map(|p| p.poses_deg.clone())
+        .collect();
+    let data = cur.dataset.data.clone();
+    let s = settings.clone();
+    let job = tokio::task::spawn_blocking(move || {
+        super::plan::plan_after_first_sample(&s, &name, &poses, &data, p)
+    });
+    let placement = cur.record.plan[p].name.clone();
+    let (planned, new_poses) = match job.await {
+        Ok(Ok(out)) => out,
+        Ok(Err(e)) => {
+            return Ok(Next::Phase(
+                Phase::Failed,
+                Some(format!("plan of placement {placement}: {e}")),
+            ))
+        }
+        Err(e) => return Err(format!("the planner crashed: {e}")),
+    };
+    store
+        .save_plan(&cur.record.id, &planned.file)
+        .map_err(|e| format!("cannot save the plan: {e}"))?;
+    if let Some(reason) = planned.refusal(&settings) {
+        return Ok(Next::Phase(
+            Phase::Failed,
+            Some(format!("plan of placement {placement}: {reason}")),
+        ));
+    }
+    let mut record = cur.record.clone();
+    record.plan[p].poses_deg.extend(new_poses);
+    store
+        .save_record(&record)
+        .map_err(|e| format!("cannot save the plan of placement {placement}: {e}"))?;
+    cur.record = record;
+    Ok(Next::Stay)
 }
 
 fn state_problem(state: &crate::devices::robot::ControllerState) -> Option<String> {

@@ -207,6 +207,17 @@ pub fn plan_campaign(
     only: Option<&str>,
     stage: &str,
 ) -> Result<CampaignPlan, PlanSetupError> {
+    let (request, sources) = campaign_request(settings, campaign, poses_deg, only)?;
+    finish(settings, &request, campaign, stage.into(), sources)
+}
+
+/// The core request [`plan_campaign`] plans, with where each jig pose came from.
+pub fn campaign_request(
+    settings: &Settings,
+    campaign: &str,
+    poses_deg: Option<&[Vec<Vec<f64>>]>,
+    only: Option<&str>,
+) -> Result<(PlanRequest, Vec<JigPoseSource>), PlanSetupError> {
     let placements = settings
         .campaigns
         .get(campaign)
@@ -233,7 +244,7 @@ pub fn plan_campaign(
         request.placements.push(r);
         sources.push(source);
     }
-    finish(settings, &request, campaign, stage.into(), sources)
+    Ok((request, sources))
 }
 
 /// Chooses the remaining poses of placement `current` once its first sample is in `data`.

@@ -5,6 +5,7 @@
 //!   campaigns/<id>/campaign.json   progress record (phase, plan, skipped poses)
 //!   campaigns/<id>/config.toml     the configuration the campaign was started with
 //!   campaigns/<id>/dataset.json    samples, protocol/dataset.md, rewritten after every sample
+//!   campaigns/<id>/plan.json       the latest pose plan and its prediction, protocol/plan.md
 //!   campaigns/<id>/result.json     the identification result
 //!   campaigns/<id>/report.txt      the human report
 //!   calibrations/<id>.json         every accepted calibration, never deleted (the history)
@@ -243,6 +244,36 @@ impl Store {
                 .map_err(|_| StoreError::Corrupt {
                     path,
                     message: "not UTF-8".into(),
+                }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(StoreIoError::new("read", &path, e).into()),
+        }
+    }
+
+    /// Replaces the campaign's plan file (`protocol/plan.md`).
+    pub fn save_plan(
+        &self,
+        id: &str,
+        plan: &crate::format::plan::PlanFile,
+    ) -> Result<(), StoreError> {
+        let path = self.campaign_dir(id).join("plan.json");
+        let mut text = plan.to_json_string().map_err(|e| StoreError::Corrupt {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        text.push('\n');
+        Ok(write_atomic(&path, text.as_bytes())?)
+    }
+
+    /// The campaign's plan file, or `None` before one was made.
+    pub fn load_plan(&self, id: &str) -> Result<Option<crate::format::plan::PlanFile>, StoreError> {
+        let path = self.campaign_dir(id).join("plan.json");
+        match fs::read_to_string(&path) {
+            Ok(text) => crate::format::plan::PlanFile::from_json_str(&text)
+                .map(Some)
+                .map_err(|e| StoreError::Corrupt {
+                    path,
+                    message: e.to_string(),
                 }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(e) => Err(StoreIoError::new("read", &path, e).into()),

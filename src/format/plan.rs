@@ -140,6 +140,11 @@ fn held(h: &HeldParam) -> HeldEntry {
     }
 }
 
+/// Degrees to 1e-9 (the radian round trip turns 30 into 29.999999999999996).
+fn round_deg(v: f64) -> f64 {
+    (v * 1e9).round() / 1e9
+}
+
 fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
@@ -183,7 +188,7 @@ impl PlanFile {
                     poses_deg: pl
                         .poses_rad
                         .iter()
-                        .map(|q| q.iter().map(|v| v.to_degrees()).collect())
+                        .map(|q| q.iter().map(|v| round_deg(v.to_degrees())).collect())
                         .collect(),
                     visible: pl.visible.clone(),
                     travel_deg: pl.travel_rad.to_degrees(),

@@ -6,6 +6,7 @@ mod ml_coverage;
 mod ml_validation;
 mod ml_vs_seed;
 mod operator;
+mod plan;
 mod robot_link;
 mod sensor_link;
 mod solve_cli;

@@ -68,7 +68,10 @@ pub struct PlanOptions {
     /// Candidates must keep the crossings this far inside the field of view's width and depth
     /// range, mm.
     pub fov_margin_mm: f64,
-    /// ... and this much more of each string's length clear of its ends (fraction).
+    /// ... and this much more of each string's length clear of its ends (fraction). The
+    /// default, 0.05 (4 mm on an 80 mm jig), covers where the sheet really crosses when the
+    /// true SCP is a few degrees off the nominal one: on the seed's simulated cell the true
+    /// crossings of planned poses differ from the nominal ones by up to 0.037 of the length.
     pub string_margin: f64,
     /// Most exchange rounds after the greedy selection (0: greedy only).
     pub exchange_rounds: usize,
@@ -83,7 +86,7 @@ impl Default for PlanOptions {
             objective: Objective::Scp,
             lever_arm_mm: None,
             fov_margin_mm: 5.0,
-            string_margin: 0.02,
+            string_margin: 0.05,
             exchange_rounds: 20,
             draws_per_candidate: 50,
         }
