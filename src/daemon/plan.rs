@@ -74,8 +74,12 @@ fn rad(q: &[f64]) -> Vec<f64> {
     q.iter().map(|v| v.to_radians()).collect()
 }
 
+/// Degrees, rounded to 1e-9 as the plan file writes them (so `30` stays `30` after the radian
+/// round trip, and the record's poses are the plan file's).
 fn deg(q: &[f64]) -> Vec<f64> {
-    q.iter().map(|v| v.to_degrees()).collect()
+    q.iter()
+        .map(|v| (v.to_degrees() * 1e9).round() / 1e9)
+        .collect()
 }
 
 /// The request without placements.
