@@ -74,8 +74,12 @@ fn rad(q: &[f64]) -> Vec<f64> {
     q.iter().map(|v| v.to_radians()).collect()
 }
 
+/// Degrees, rounded to 1e-9 as the plan file writes them (so `30` stays `30` after the radian
+/// round trip, and the record's poses are the plan file's).
 fn deg(q: &[f64]) -> Vec<f64> {
-    q.iter().map(|v| v.to_degrees()).collect()
+    q.iter()
+        .map(|v| (v.to_degrees() * 1e9).round() / 1e9)
+        .collect()
 }
 
 /// The request without placements.
@@ -207,6 +211,17 @@ pub fn plan_campaign(
     only: Option<&str>,
     stage: &str,
 ) -> Result<CampaignPlan, PlanSetupError> {
+    let (request, sources) = campaign_request(settings, campaign, poses_deg, only)?;
+    finish(settings, &request, campaign, stage.into(), sources)
+}
+
+/// The core request [`plan_campaign`] plans, with where each jig pose came from.
+pub fn campaign_request(
+    settings: &Settings,
+    campaign: &str,
+    poses_deg: Option<&[Vec<Vec<f64>>]>,
+    only: Option<&str>,
+) -> Result<(PlanRequest, Vec<JigPoseSource>), PlanSetupError> {
     let placements = settings
         .campaigns
         .get(campaign)
@@ -233,7 +248,7 @@ pub fn plan_campaign(
         request.placements.push(r);
         sources.push(source);
     }
-    finish(settings, &request, campaign, stage.into(), sources)
+    Ok((request, sources))
 }
 
 /// Chooses the remaining poses of placement `current` once its first sample is in `data`.

@@ -14,6 +14,7 @@ mod ml_vs_seed;
 mod mock_cell_doc;
 mod motion_safety;
 mod operator;
+mod plan;
 mod power_loss;
 mod robot_link;
 mod sensor_link;
