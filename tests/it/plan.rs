@@ -59,7 +59,7 @@ fn seeded_cell(seed: u64) -> Settings {
     for placements in s.campaigns.values_mut() {
         for p in placements.iter_mut() {
             if let PoseSource::Generated(g) = &mut p.poses {
-                g.seed = seed * 31 + g.seed;
+                g.seed += seed * 31;
             }
         }
     }
@@ -474,8 +474,10 @@ mod daemon {
     }
 
     async fn start(tweak: impl FnOnce(&mut RawConfig)) -> Running {
-        let mut cell_config = MockCellConfig::default();
-        cell_config.max_joint_speed_deg_s = 5000.0;
+        let cell_config = MockCellConfig {
+            max_joint_speed_deg_s: 5000.0,
+            ..MockCellConfig::default()
+        };
         let cell = MockCell::start(&cell_config).await.unwrap();
         let state = tempfile::tempdir().unwrap();
         let mut raw: RawConfig = toml::from_str(super::EXAMPLE).unwrap();

@@ -234,7 +234,7 @@ impl DesignSpace {
             let Some(v) = self.score(c, &c_ii, b, criterion) else {
                 continue;
             };
-            if best.is_none_or(|(_, bv)| v < bv) {
+            if best.map_or(true, |(_, bv)| v < bv) {
                 best = Some((i, v));
             }
         }
@@ -270,8 +270,8 @@ impl DesignSpace {
         while rounds < self.exchange_rounds && !selected.is_empty() {
             rounds += 1;
             let mut improved = false;
-            for slot in 0..selected.len() {
-                let out = selected[slot];
+            for slot in selected.iter_mut() {
+                let out = *slot;
                 let placement = self.candidates[out].placement;
                 let mut without = m.clone();
                 add_block(&mut without, &self.candidates[out], -1.0);
@@ -283,7 +283,7 @@ impl DesignSpace {
                         add_block(&mut without, &self.candidates[i], 1.0);
                         m = without;
                         taken[i] = true;
-                        selected[slot] = i;
+                        *slot = i;
                         value = v;
                         swaps += 1;
                         improved = true;
