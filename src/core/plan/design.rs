@@ -234,7 +234,7 @@ impl DesignSpace {
             let Some(v) = self.score(c, &c_ii, b, criterion) else {
                 continue;
             };
-            if best.map_or(true, |(_, bv)| v < bv) {
+            if best.is_none_or(|(_, bv)| v < bv) {
                 best = Some((i, v));
             }
         }
