@@ -343,7 +343,12 @@ fn bad_inputs_get_named_errors() {
         plan_campaign(&s, "planned", None, Some("Z"), "offline"),
         Err(PlanSetupError::NoPlacement { .. })
     ));
-    let bad = format!("{EXAMPLE}\n[plan]\nlever_arm_mm = -3.0\n");
+    // The example has a [plan] section: give it a bad value rather than a second header.
+    let bad = EXAMPLE.replacen("[plan]\n", "[plan]\nlever_arm_mm = -3.0\n", 1);
+    assert_ne!(
+        bad, EXAMPLE,
+        "the example lost its [plan] section: update this test"
+    );
     let e = config::parse(&bad, "t.toml").unwrap_err().to_string();
     assert!(e.contains("plan") && e.contains("lever_arm_mm"), "{e}");
 }
