@@ -170,13 +170,56 @@ struct Outcome {
 }
 
 impl Outcome {
+    /// The cell of the table: what happened, in a few words taken from the actual reason.
     fn short(&self) -> String {
         match (&self.paused, expect(self.fault, self.at)) {
-            (Some(_), _) => "paused → resumed → done".into(),
+            (Some(reason), _) => format!("paused: {} → resumed → done", label(reason)),
             (None, Expect::Unaffected) => "unaffected → done".into(),
             (None, _) => "retried → done".into(),
         }
     }
+}
+
+/// A few words for a pause reason: what was detected, and what happened to the motion.
+fn label(reason: &str) -> String {
+    let has = |w: &str| reason.contains(w);
+    let what = if has("MOVE may or may not") {
+        "MOVE unconfirmed"
+    } else if has("robot: no reply") {
+        "no reply"
+    } else if has("robot: link") || has("robot: could not connect") {
+        "link lost"
+    } else if has("emergency stop") || has("e-stopped") {
+        "e-stop"
+    } else if has("fault 7") {
+        "fault 7"
+    } else if has("not settled") {
+        "not settled"
+    } else if has("did not answer") || (has("unanswered") && !has(" 0 unanswered")) {
+        "sensor silent"
+    } else if has("link losses") || has("sensor: the link") || has("sensor: cannot") {
+        "sensor link lost"
+    } else if has("does not see the jig") {
+        "jig not seen"
+    } else if has("quality gate in a row") {
+        "2 poses fail the gate"
+    } else if has("cannot save sample") {
+        "sample not saved"
+    } else if has("cannot save the result") {
+        "result not saved"
+    } else if has("cannot persist") {
+        "record not saved"
+    } else {
+        "other"
+    };
+    let stop = if has("STOP could not be delivered") {
+        ", STOP failed"
+    } else if has("STOP was") {
+        ", STOP sent"
+    } else {
+        ""
+    };
+    format!("{what}{stop}")
 }
 
 /// The state directory's blocked temporary files. `write_atomic` writes `.<name>.tmp<pid>` next
