@@ -108,7 +108,10 @@ impl Phase {
 /// A snapshot of the engine, as `status` returns it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Status {
+    /// How the engine's last call to the robot went: `not checked`, `connected`,
+    /// `reconnecting` (resumed after an error) or `error: <why>`.
     pub robot: String,
+    /// The same for the sensor.
     pub sensor: String,
     pub campaign: Option<CampaignStatus>,
     /// Id of the active calibration, if any.
