@@ -17,7 +17,6 @@
 use super::daemon_harness::*;
 use scpcal::core::jig::StringId;
 use scpcal::daemon::api::{Command, Event, Phase};
-use scpcal::devices::robot::message::Request;
 use scpcal::mock::cell::MockCell;
 use scpcal::mock::robot::{MockRobot, MockRobotState};
 use scpcal::mock::sensor::MockSensorFaults;
@@ -250,20 +249,20 @@ struct Switch {
 }
 
 impl Switch {
+    /// The newest campaign directory (read without writing anything).
     fn campaign_dir_id(&self) -> Option<String> {
-        scpcal::daemon::store::Store::open(&self.state)
+        std::fs::read_dir(self.state.join("campaigns"))
             .ok()?
-            .campaign_ids()
-            .ok()?
-            .pop()
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .max()
     }
 
     /// Switches the fault on. `robot` is the controller's state when called from the robot's
-    /// own hook (its lock is held then), `verb` the request being handled.
-    fn on(&self, robot: Option<(&mut MockRobotState, &'static str)>, at: At) {
+    /// own hook (its lock is held then).
+    fn on(&self, robot: Option<&mut MockRobotState>, at: At) {
         self.fired.store(true, Ordering::SeqCst);
         let with = |f: &mut dyn FnMut(&mut MockRobotState)| match robot {
-            Some((s, _)) => f(s),
+            Some(s) => f(s),
             None => self.robot.with_state(|s| f(s)),
         };
         match self.fault {
@@ -348,10 +347,6 @@ impl Switch {
 /// One request as the mock robot saw it.
 type Log = Arc<Mutex<Vec<&'static str>>>;
 
-fn verb(req: &Request) -> &'static str {
-    req.verb()
-}
-
 /// Arms the hooks that switch the fault on at `at`, and a log of every robot request.
 fn arm(switch: &Switch, at: At, log: &Log) {
     let (s, log_r) = (switch.clone(), log.clone());
@@ -359,7 +354,7 @@ fn arm(switch: &Switch, at: At, log: &Log) {
     let mut first_request = true;
     let mut done = false;
     switch.robot.on_request(Some(Box::new(move |req, state| {
-        let v = verb(req);
+        let v = req.verb();
         log_r.lock().unwrap().push(v);
         if v == "MOVE" {
             moves += 1;
@@ -385,7 +380,7 @@ fn arm(switch: &Switch, at: At, log: &Log) {
                 // The link carrying this request goes down after it is executed.
                 state.script.drop_link_on = Some(v);
             }
-            s.on(Some((state, v)), at);
+            s.on(Some(state), at);
         }
     })));
     if at == At::Triggering {
@@ -511,7 +506,7 @@ async fn drive_cell(
                 switch.off();
                 let robot_log = log.clone();
                 cell.robot.on_request(Some(Box::new(move |req, _| {
-                    robot_log.lock().unwrap().push(verb(req));
+                    robot_log.lock().unwrap().push(req.verb());
                 })));
                 resumed_at = Some(log.lock().unwrap().len());
                 control
