@@ -536,8 +536,22 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     .load_result(&id)
                     .map_err(storage)?
                     .ok_or_else(|| EngineError::NotFound(format!("result of campaign {id}")))?;
-                let record = calibration_record(&self.store, &id, &result)?;
-                let record = self.store.accept(record).map_err(storage)?;
+                // An accept cut short (power loss between the calibration file and the
+                // campaign record) already stored this campaign's calibration: make that one
+                // active rather than adding a second copy to the history.
+                let earlier = self
+                    .store
+                    .history()
+                    .map_err(storage)?
+                    .into_iter()
+                    .find(|c| c.campaign == id);
+                let record = match earlier {
+                    Some(c) => self.store.rollback(&c.id).map_err(storage)?,
+                    None => {
+                        let record = calibration_record(&self.store, &id, &result)?;
+                        self.store.accept(record).map_err(storage)?
+                    }
+                };
                 self.transition(Phase::Accepted, None, events);
                 Ok(json!({"calibration": record.id, "t_flange_sensor": record.t_flange_sensor}))
             }

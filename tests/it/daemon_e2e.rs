@@ -558,3 +558,46 @@ async fn sigterm_mid_move_sends_stop_persists_interrupted_and_resume_goes_on() {
     );
     control.call(Command::Abort).await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_accept_cut_short_by_a_power_loss_is_not_recorded_twice() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let raw = config(&cell, dir.path(), RobotLink::Tcp);
+    let daemon = Daemon::start(raw.clone()).await;
+    let mut control = daemon.client().await;
+    let mut events = daemon.events().await;
+    let id = control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap()["campaign"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+    let accepted = control.call(Command::Accept).await.unwrap();
+    daemon.stop().await;
+    // The power went after the calibration and active.json were written, before the
+    // campaign record said accepted: put the record back as it was on disk then.
+    let path = dir.path().join("campaigns").join(&id).join("campaign.json");
+    let mut record: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    record["phase"] = "awaiting_decision".into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&record).unwrap()).unwrap();
+
+    let daemon = Daemon::start(raw).await;
+    let mut control = daemon.client().await;
+    let found = status(&mut control).await.campaign.unwrap();
+    assert_eq!(found.phase, Phase::AwaitingDecision);
+    let again = control.call(Command::Accept).await.unwrap();
+    assert_eq!(again["calibration"], accepted["calibration"]);
+    let history = control.call(Command::History).await.unwrap();
+    assert_eq!(
+        history["calibrations"].as_array().unwrap().len(),
+        1,
+        "{history}"
+    );
+    assert_eq!(history["active"], accepted["calibration"]);
+    daemon.stop().await;
+}
