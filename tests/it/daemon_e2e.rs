@@ -601,3 +601,57 @@ async fn an_accept_cut_short_by_a_power_loss_is_not_recorded_twice() {
     assert_eq!(history["active"], accepted["calibration"]);
     daemon.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
+    let cell = start_cell(1000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut control = daemon.client().await;
+    let mut events = daemon.events().await;
+    match control.call(Command::Verify).await {
+        Err(ClientError::Refused(e)) => assert!(e.message.contains("accept one first"), "{e:?}"),
+        other => panic!("verify without a calibration: {other:?}"),
+    }
+    control
+        .call(Command::Start {
+            campaign: Some(QUICK.into()),
+        })
+        .await
+        .unwrap();
+    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+    control.call(Command::Accept).await.unwrap();
+
+    // The jig stays where the campaign ended; verify measures it from three poses.
+    let checked = control.call(Command::Verify).await.unwrap();
+    assert_eq!(checked["poses"], 3);
+    let spread = checked["max_deviation_mm"].as_f64().unwrap();
+    assert!(spread < 1.0, "the jig stands still within {spread} mm");
+
+    // A second verify, aborted while it moves.
+    let addr = daemon.addr;
+    let verify = tokio::spawn(async move { client(addr).await.call(Command::Verify).await });
+    let moves = cell.robot.counters().moves_received;
+    let robot = cell.robot.clone();
+    until("verify to move", || {
+        robot.counters().moves_received > moves && robot.with_state(|s| s.in_motion())
+    })
+    .await;
+    let asked = tokio::time::Instant::now();
+    let reply = control.call(Command::Abort).await.unwrap();
+    assert_eq!(reply["stop_sent"], true, "{reply}");
+    assert!(cell.robot.counters().last_stop_at.unwrap() >= asked);
+    assert!(!cell.robot.with_state(|s| s.in_motion()));
+    match verify.await.unwrap() {
+        Err(ClientError::Refused(e)) => assert!(e.message.contains("aborted"), "{e:?}"),
+        other => panic!("the aborted verify answered {other:?}"),
+    }
+    let after = cell.robot.counters().moves_received;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(
+        cell.robot.counters().moves_received,
+        after,
+        "verify stopped for good"
+    );
+    daemon.stop().await;
+}
