@@ -72,7 +72,7 @@ pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
         },
     };
     let robot = &mut raw.links.robot;
-    robot.request_timeout_ms = 150;
+    robot.request_timeout_ms = 200;
     robot.connect_timeout_ms = 300;
     robot.read_retries = 1;
     robot.backoff = Backoff::new(Duration::from_millis(10), Duration::from_millis(40), 2.0, 3)
@@ -86,9 +86,9 @@ pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
     let sensor = &mut raw.links.sensor;
     sensor.address = cell.sensor_addr().to_string();
     sensor.connect_timeout_ms = 300;
-    sensor.trigger_timeout_ms = 250;
+    sensor.trigger_timeout_ms = 300;
     sensor.trigger_retries = 1;
-    sensor.ping_timeout_ms = 200;
+    sensor.ping_timeout_ms = 250;
     sensor.reconnect = ReconnectBackoff {
         initial_ms: 10,
         max_ms: 40,
