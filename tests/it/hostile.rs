@@ -101,31 +101,29 @@ fn is_ok(reply: &Value) -> bool {
 struct FloodCounts {
     served: usize,
     busy: usize,
-    /// Accepted, but the request came later than the idle timeout (the connect phase of 300
-    /// connections can take that long on a loaded machine): told so and closed.
+    /// Accepted, but the request came later than the idle timeout (a connection task that a
+    /// loaded machine did not schedule in time): told so and closed.
     idle: usize,
 }
 
 /// 300 connections at once, each asking for status: served, told busy or timed out; never
 /// ignored.
 async fn flood(addr: SocketAddr) -> FloodCounts {
-    // All connected before any asks, and every served one holds its slot for a while: the
-    // connections are really simultaneous. (Those beyond the server's socket slots wait in
-    // the listen backlog until a slot frees.)
-    let all_connected = Arc::new(tokio::sync::Barrier::new(FLOOD));
+    // Each connection asks as soon as it is connected, and every served one then holds its
+    // slot for a while, so the connections overlap and the later ones find the slots taken.
+    // (No barrier before asking: on a loaded machine the connect phase of 300 connections can
+    // outlast the idle timeout, and every accepted connection would be dropped as idle.)
     let mut tasks = Vec::new();
     for k in 0..FLOOD {
-        let all_connected = all_connected.clone();
         tasks.push(tokio::spawn(async move {
             let mut c = Raw::connect(addr).await;
-            all_connected.wait().await;
             c.send(format!("{{\"id\":{k},\"cmd\":\"status\"}}\n").as_bytes())
                 .await;
             let reply = c.line().await.expect("a reply, not a silent close");
             if is_ok(&reply) {
                 assert_eq!(reply["id"], k, "{reply}");
                 assert!(reply["result"]["campaign"].is_object(), "{reply}");
-                tokio::time::sleep(Duration::from_millis(500)).await;
+                tokio::time::sleep(Duration::from_millis(1500)).await;
                 return FloodCounts {
                     served: 1,
                     ..FloodCounts::default()
