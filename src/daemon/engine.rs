@@ -878,8 +878,15 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
                 let json = next
                     .to_json_string()
                     .map_err(|e| format!("sample {id}: {e}"))?;
-                store
-                    .save_dataset(&cur.record.id, &json)
+                // The write's two fsyncs block for a millisecond or (on a busy disk) far
+                // more: on the blocking pool, so the runtime's workers keep serving operators
+                // and subscribers meanwhile. Awaited, so the sample is on disk before the
+                // next move. (An abort during the write lets it finish in the background:
+                // the file may then hold one sample more than was announced, never fewer.)
+                let (store, campaign) = (store.clone(), cur.record.id.clone());
+                tokio::task::spawn_blocking(move || store.save_dataset(&campaign, &json))
+                    .await
+                    .map_err(|e| format!("cannot save sample {id}: {e}"))?
                     .map_err(|e| format!("cannot save sample {id}: {e}"))?;
                 cur.dataset = next;
                 let _ = events.send(Event::Sample {

@@ -36,6 +36,8 @@ pub struct Options {
     pub operator: OperatorConfig,
     /// Written to a 0600 file and configured as `operator.token_file`.
     pub token: Option<String>,
+    /// Where the state directory is made (default: the system's temporary directory).
+    pub state_parent: Option<std::path::PathBuf>,
 }
 
 impl Default for Options {
@@ -51,6 +53,7 @@ impl Default for Options {
                 ..OperatorConfig::default()
             },
             token: None,
+            state_parent: None,
         }
     }
 }
@@ -67,22 +70,13 @@ pub struct LiveDaemon {
 
 impl LiveDaemon {
     pub async fn start(options: &Options) -> LiveDaemon {
-        let mut cell_config = MockCellConfig::default();
-        cell_config.sim.seed = options.seed;
-        cell_config.sensor.seed = options.seed;
-        cell_config.max_joint_speed_deg_s = options.joint_speed_deg_s;
-        cell_config.settle_error_deg = options.settle_error_deg;
-        let cell = MockCell::start(&cell_config).await.expect("mock cell");
-        let state = tempfile::tempdir().expect("state directory");
-        let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).expect("example config");
-        raw.links.robot.link = LinkConfig::Tcp {
-            address: cell.robot_addr().to_string(),
-        };
-        raw.links.robot.settle.consecutive_reads = options.consecutive_reads;
-        raw.links.robot.settle.poll_interval_ms = options.poll_interval_ms;
-        raw.links.sensor.address = cell.sensor_addr().to_string();
-        raw.state.directory = state.path().join("state");
-        raw.operator = options.operator.clone();
+        let cell = start_cell(options).await;
+        let state = match &options.state_parent {
+            Some(parent) => tempfile::tempdir_in(parent),
+            None => tempfile::tempdir(),
+        }
+        .expect("state directory");
+        let mut raw = raw_config(&cell, options, &state.path().join("state"));
         let mut token = None;
         if let Some(text) = &options.token {
             let path = state.path().join("operator.token");
@@ -90,7 +84,6 @@ impl LiveDaemon {
             raw.operator.token_file = Some(path.clone());
             token = Some(Token::load_file(&path).expect("token file"));
         }
-        raw.sim = Some(cell_config.sim.clone());
         let config_text = toml::to_string(&raw).expect("config text");
         let settings = Arc::new(
             Settings::from_raw(raw).unwrap_or_else(|(path, m)| panic!("config {path}: {m}")),
@@ -132,6 +125,31 @@ impl LiveDaemon {
     }
 }
 
+/// The mock cell of `options`, serving on free ports.
+pub async fn start_cell(options: &Options) -> MockCell {
+    let mut cell_config = MockCellConfig::default();
+    cell_config.sim.seed = options.seed;
+    cell_config.sensor.seed = options.seed;
+    cell_config.max_joint_speed_deg_s = options.joint_speed_deg_s;
+    cell_config.settle_error_deg = options.settle_error_deg;
+    MockCell::start(&cell_config).await.expect("mock cell")
+}
+
+/// The example configuration pointed at `cell`, with `options` applied (no token yet).
+pub fn raw_config(cell: &MockCell, options: &Options, state_dir: &std::path::Path) -> RawConfig {
+    let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).expect("example config");
+    raw.links.robot.link = LinkConfig::Tcp {
+        address: cell.robot_addr().to_string(),
+    };
+    raw.links.robot.settle.consecutive_reads = options.consecutive_reads;
+    raw.links.robot.settle.poll_interval_ms = options.poll_interval_ms;
+    raw.links.sensor.address = cell.sensor_addr().to_string();
+    raw.state.directory = state_dir.to_path_buf();
+    raw.operator = options.operator.clone();
+    raw.sim = Some(cell.world.config.clone());
+    raw
+}
+
 #[cfg(unix)]
 fn write_private(path: &std::path::Path, text: &str) {
     use std::io::Write;
@@ -161,6 +179,11 @@ pub struct Outcome {
     pub skipped: Vec<String>,
     /// From `start` to the last sample saved.
     pub measuring: Duration,
+    /// Per placement, from its `measuring` phase to its last sample: the time the daemon
+    /// spends on the poses alone (no operator in the loop).
+    pub placement_measuring: Vec<Duration>,
+    /// From `identifying` to `awaiting_decision`.
+    pub identifying: Duration,
     /// From `start` to `awaiting_decision` (or the end).
     pub total: Duration,
     /// The `result` command's answer, when the campaign got that far.
@@ -189,9 +212,14 @@ pub async fn run_campaign(daemon: &LiveDaemon, progress: &AtomicUsize) -> Outcom
         planned: 0,
         skipped: Vec::new(),
         measuring: Duration::ZERO,
+        placement_measuring: Vec::new(),
+        identifying: Duration::ZERO,
         total: Duration::ZERO,
         result: None,
     };
+    let mut measuring_since = None;
+    let mut last_sample = started_at;
+    let mut identifying_since = started_at;
     let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
     loop {
         let line = tokio::time::timeout_at(deadline, events.next())
@@ -211,7 +239,8 @@ pub async fn run_campaign(daemon: &LiveDaemon, progress: &AtomicUsize) -> Outcom
             } if c == campaign => {
                 outcome.samples = samples;
                 outcome.planned = planned;
-                outcome.measuring = started_at.elapsed();
+                last_sample = Instant::now();
+                outcome.measuring = last_sample - started_at;
                 progress.store(samples, Ordering::SeqCst);
             }
             Event::Skipped {
@@ -223,6 +252,19 @@ pub async fn run_campaign(daemon: &LiveDaemon, progress: &AtomicUsize) -> Outcom
                 campaign: c, phase, ..
             } if c == campaign => {
                 outcome.phase = phase;
+                let now = Instant::now();
+                if phase == Phase::Measuring {
+                    measuring_since = Some(now);
+                } else if let Some(since) = measuring_since.take() {
+                    outcome
+                        .placement_measuring
+                        .push(last_sample.saturating_duration_since(since));
+                }
+                match phase {
+                    Phase::Identifying => identifying_since = now,
+                    Phase::AwaitingDecision => outcome.identifying = now - identifying_since,
+                    _ => {}
+                }
                 match phase {
                     Phase::WaitingForJig => {
                         daemon.cell.next_placement().expect("a next placement");

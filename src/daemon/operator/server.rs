@@ -10,7 +10,7 @@ use super::protocol::{
     parse_request, ErrorCode, Reply, Request, RequestBody, StreamLine, WireError,
 };
 use super::settings::{is_loopback, OperatorSettings};
-use crate::daemon::api::Command;
+use crate::daemon::api::{Command, Event, Status};
 use crate::daemon::handle::EngineHandle;
 use serde_json::{json, Value};
 use std::future::Future;
@@ -147,6 +147,36 @@ async fn accept(listener: &TcpListener) -> (TcpStream, SocketAddr) {
                 pause = (pause * 2).min(Duration::from_secs(1));
             }
         }
+    }
+}
+
+/// Most bytes of stream lines sent in one write.
+const BATCH_BYTES: usize = 64 * 1024;
+
+/// Appends the stream lines that are ready now, in the order the subscription loop would send
+/// them (events first, then a status change): one write per wake-up instead of one per line,
+/// which halves the system calls of every subscriber while a campaign runs.
+fn gather_ready(
+    batch: &mut Vec<u8>,
+    events: &mut broadcast::Receiver<Event>,
+    status: &mut watch::Receiver<Status>,
+    status_open: bool,
+) {
+    while batch.len() < BATCH_BYTES {
+        match events.try_recv() {
+            Ok(event) => batch.extend(StreamLine::Engine(event).to_line()),
+            Err(broadcast::error::TryRecvError::Lagged(missed)) => {
+                batch.extend(StreamLine::Lagged { missed }.to_line())
+            }
+            // Closed is left to the loop, which ends the stream with `shutdown`.
+            Err(broadcast::error::TryRecvError::Empty | broadcast::error::TryRecvError::Closed) => {
+                break
+            }
+        }
+    }
+    if status_open && status.has_changed().unwrap_or(false) {
+        let line = StreamLine::Status(Box::new(status.borrow_and_update().clone()));
+        batch.extend(line.to_line());
     }
 }
 
@@ -413,7 +443,14 @@ impl Connection {
                 },
             };
             let last = line == StreamLine::Shutdown;
-            if self.write(&line.to_line()).await.is_err() {
+            let mut batch = line.to_line();
+            if !last {
+                // Let the engine finish what it is announcing (a pose's `sample` event is
+                // followed at once by its status change), then send all of it in one write.
+                tokio::task::yield_now().await;
+                gather_ready(&mut batch, &mut events, &mut status, status_open);
+            }
+            if self.write(&batch).await.is_err() {
                 tracing::debug!(peer = %self.peer, "subscriber dropped: not reading");
                 return End::Quiet;
             }
