@@ -7,9 +7,11 @@
 //!
 //! Everything runs in this process, as `scpcal demo` does: a mock cell with zero motion time
 //! (very high joint speed, settling error inside the tolerance, one settle poll, 1 ms poll
-//! interval), the real
-//! daemon (`service::run_on`) against it over real sockets, and the operator running the
-//! default campaign (3 placements x 7 poses) through the operator port. Scenarios:
+//! interval) on a thread and runtime of its own, as the devices it stands for are; the real
+//! daemon (`service::run_on`, whose engine has its own thread) against it over real sockets;
+//! the subscribers on a runtime of their own, as operator stations on other machines would
+//! be (all of it sharing the machine's cores); and the operator running the default campaign
+//! (3 placements x 7 poses) through the operator port. Scenarios:
 //!
 //! - **0 / 200 clients**: the campaign with no subscriber and with 200 raw subscribers that
 //!   read every progress line (they count lines and do not parse them, so the figure is the
@@ -40,6 +42,7 @@ use std::net::SocketAddr;
 use std::sync::atomic::AtomicUsize;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::runtime::Handle;
 use tokio::sync::mpsc;
 
 fn zero_motion() -> Options {
@@ -145,13 +148,13 @@ struct CampaignRun {
     peak_kb: u64,
 }
 
-async fn campaign(options: &Options, clients: usize) -> CampaignRun {
+async fn campaign(options: &Options, clients: usize, client_runtime: &Handle) -> CampaignRun {
     reset_peak();
     let daemon = LiveDaemon::start(options).await;
     let mut subscribers = Vec::new();
     let (ready_tx, mut ready) = mpsc::channel(clients.max(1));
     for _ in 0..clients {
-        subscribers.push(tokio::spawn(subscriber(daemon.addr, ready_tx.clone())));
+        subscribers.push(client_runtime.spawn(subscriber(daemon.addr, ready_tx.clone())));
     }
     drop(ready_tx);
     // Every subscriber acknowledged before the campaign starts.
@@ -273,11 +276,26 @@ fn main() {
         .enable_all()
         .build()
         .expect("runtime");
+    // The subscribers stand for operator stations on other machines: a runtime (and thread)
+    // of their own, sharing the cores with the daemon but not its task queues.
+    let clients_runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("client runtime");
+    let client_handle = clients_runtime.handle().clone();
+    let (stop_clients, clients_stopped) = tokio::sync::oneshot::channel::<()>();
+    let client_thread = std::thread::spawn(move || {
+        clients_runtime.block_on(async {
+            let _ = clients_stopped.await;
+        })
+    });
     // On a worker thread like every task of the daemon: the thread that calls `block_on` is
     // woken differently, which would make the direct loop slower than the daemon.
     runtime
-        .block_on(async { tokio::spawn(bench(runs, clients)).await })
+        .block_on(async { tokio::spawn(bench(runs, clients, client_handle)).await })
         .expect("the bench panicked");
+    let _ = stop_clients.send(());
+    let _ = client_thread.join();
 }
 
 /// A cell and state directory, run with no client and with the subscribers.
@@ -314,7 +332,7 @@ fn min(v: &[f64]) -> f64 {
     v.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
-async fn bench(runs: usize, clients: usize) {
+async fn bench(runs: usize, clients: usize, client_runtime: Handle) {
     let tmpfs = std::path::Path::new("/dev/shm");
     let mut pairs = vec![
         Pair {
@@ -358,13 +376,15 @@ async fn bench(runs: usize, clients: usize) {
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     // One unmeasured campaign: page cache, allocator and sockets warm.
-    let warm = campaign(&pairs[0].options, 0).await;
+    let warm = campaign(&pairs[0].options, 0, &client_runtime).await;
     assert_eq!(warm.outcome.phase, Phase::AwaitingDecision);
     for _ in 0..runs {
         // Interleaved, so that drift in the machine's load hits every scenario alike.
         for pair in pairs.iter_mut() {
-            pair.alone.push(campaign(&pair.options, 0).await);
-            pair.loaded.push(campaign(&pair.options, clients).await);
+            pair.alone
+                .push(campaign(&pair.options, 0, &client_runtime).await);
+            pair.loaded
+                .push(campaign(&pair.options, clients, &client_runtime).await);
             let (times, requests) = direct(&pair.options).await;
             pair.direct_ms.push(times.iter().copied().map(ms).sum());
             pair.direct_requests = requests;

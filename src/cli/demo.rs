@@ -65,7 +65,10 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let mut cell_config = MockCellConfig::default();
     cell_config.sim.seed = args.seed;
     cell_config.max_joint_speed_deg_s = args.joint_speed_deg_s;
-    let cell = MockCell::start(&cell_config).await.map_err(err)?;
+    // On its own thread, like the devices it stands for.
+    let cell = MockCell::start_on_own_thread(&cell_config)
+        .await
+        .map_err(err)?;
 
     let temp = tempdir()?;
     let state_dir = args.state_dir.clone().unwrap_or_else(|| temp.clone());

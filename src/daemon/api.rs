@@ -166,6 +166,14 @@ pub enum Event {
     },
 }
 
+impl Event {
+    /// Routine progress (a saved sample): a subscriber may receive it a moment late, together
+    /// with the next ones. Everything else asks for the operator's attention and is never held.
+    pub fn is_progress(&self) -> bool {
+        matches!(self, Event::Sample { .. })
+    }
+}
+
 /// Why the engine refused or failed a command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
 #[serde(tag = "code", content = "message", rename_all = "snake_case")]

@@ -163,6 +163,9 @@ pub struct Engine<R, S> {
     announced: Health,
     /// Bumped while the loop is alive; the service pings systemd's watchdog only when it moves.
     heartbeat: Arc<AtomicU64>,
+    /// The active calibration's id as the store last said, so that publishing the status (at
+    /// every pose) reads no file; refreshed after every command, the only way it changes.
+    active_calibration: Option<String>,
 }
 
 /// How often the engine's loop proves it is alive, ms.
@@ -197,7 +200,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 sensor: "not checked".into(),
             },
             heartbeat: Arc::new(AtomicU64::new(0)),
+            active_calibration: None,
         };
+        engine.refresh_active_calibration();
         if let Some(id) = engine.store.campaign_ids()?.pop() {
             let mut record = engine.store.load_record(&id)?;
             if !record.phase.is_terminal() {
@@ -252,8 +257,18 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             robot: self.health.robot.clone(),
             sensor: self.health.sensor.clone(),
             campaign: self.current.as_ref().map(|c| c.status()),
-            active_calibration: self.store.active().ok().flatten().map(|c| c.id),
+            active_calibration: self.active_calibration.clone(),
         }
+    }
+
+    fn refresh_active_calibration(&mut self) {
+        self.active_calibration = match self.store.active() {
+            Ok(active) => active.map(|c| c.id),
+            Err(e) => {
+                tracing::warn!("cannot read the active calibration: {e}");
+                None
+            }
+        };
     }
 
     /// Publishes the status, and an `Event::Device` when a device's state changed.
@@ -265,7 +280,15 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 sensor: self.health.sensor.clone(),
             });
         }
-        let _ = inbox.status.send(self.status());
+        // Only a real change wakes the subscribers.
+        let status = self.status();
+        inbox.status.send_if_modified(|published| {
+            let changed = *published != status;
+            if changed {
+                *published = status;
+            }
+            changed
+        });
     }
 
     /// Runs until `shutdown` resolves; then stops any motion and persists.
@@ -478,8 +501,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
 
     async fn handle(&mut self, req: Request, inbox: &EngineInbox) {
         let answer = self.execute(req.command, inbox).await;
-        let _ = req.reply.send(answer);
+        // Published before the answer: whoever reads the status after the reply sees the
+        // command's effect.
+        self.refresh_active_calibration();
         self.publish(inbox);
+        let _ = req.reply.send(answer);
     }
 
     async fn execute(

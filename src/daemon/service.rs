@@ -116,7 +116,8 @@ pub async fn run_on(
     let heartbeat = engine.heartbeat();
     // Before anything can connect: the campaign found on disk shows at once.
     inbox.status.send_replace(engine.status());
-    let engine_task = tokio::spawn(engine.run(inbox, wait_true(shutdown.clone())));
+    let engine_done = spawn_engine_thread(engine, inbox, wait_true(shutdown.clone()))
+        .map_err(|e| ServeError::Setup(format!("cannot start the engine thread: {e}")))?;
     let server = tokio::spawn(operator::serve(
         listener,
         operator_settings,
@@ -138,7 +139,7 @@ pub async fn run_on(
         sd_notify::NotifyState::Status("stopping"),
     ]);
     tracing::info!("shutting down: stopping motion and persisting");
-    if tokio::time::timeout(SHUTDOWN_BUDGET, engine_task)
+    if tokio::time::timeout(SHUTDOWN_BUDGET, engine_done)
         .await
         .is_err()
     {
@@ -147,6 +148,36 @@ pub async fn run_on(
     let _ = tokio::time::timeout(Duration::from_secs(2), server).await;
     watchdog.abort();
     Ok(())
+}
+
+/// Runs the engine on a thread of its own with a single-threaded runtime: the campaign's
+/// device conversations (and so the motion) never queue behind operator traffic on the
+/// server's workers, however many clients are subscribed. Resolves when the engine ends (or
+/// its thread died).
+fn spawn_engine_thread<R, S>(
+    engine: Engine<R, S>,
+    inbox: super::handle::EngineInbox,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<tokio::sync::oneshot::Receiver<()>>
+where
+    R: crate::devices::robot::RobotController + Send + 'static,
+    S: crate::devices::sensor::LineSensor + Send + 'static,
+{
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .thread_name("scpcal-engine")
+        .build()?;
+    let (done, done_rx) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name("scpcal-engine".into())
+        .spawn(move || {
+            runtime.block_on(engine.run(inbox, shutdown));
+            // The blocking pool (an identification still running after an abort) is not
+            // waited for: the engine no longer listens to it.
+            runtime.shutdown_background();
+            let _ = done.send(());
+        })?;
+    Ok(done_rx)
 }
 
 async fn wait_true(mut rx: watch::Receiver<bool>) {

@@ -60,6 +60,26 @@ pub struct MockCell {
     robot_tcp: MockTcpServer,
     robot_pty: Option<MockPtyServer>,
     placement: Arc<AtomicUsize>,
+    /// Set by [`MockCell::start_on_own_thread`]; last, so that the endpoints stop before
+    /// their runtime does.
+    own_thread: Option<OwnThread>,
+}
+
+/// A thread running the mock cell's single-threaded runtime until dropped.
+struct OwnThread {
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for OwnThread {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
 }
 
 impl MockCell {
@@ -118,7 +138,47 @@ impl MockCell {
             robot_tcp,
             robot_pty,
             placement,
+            own_thread: None,
         })
+    }
+
+    /// [`MockCell::start`] on a thread of its own, with its own runtime: the endpoints then
+    /// answer like devices of their own, not like tasks queued behind the work of whatever
+    /// runtime calls this (a daemon under load, in the load bench and the demo).
+    pub async fn start_on_own_thread(config: &MockCellConfig) -> Result<MockCell, MockCellError> {
+        let config = config.clone();
+        let (started_tx, started) = tokio::sync::oneshot::channel();
+        let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("mock-cell".into())
+            .spawn(move || {
+                let runtime = match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(runtime) => runtime,
+                    Err(e) => {
+                        let _ = started_tx.send(Err(MockCellError::Robot(e)));
+                        return;
+                    }
+                };
+                runtime.block_on(async move {
+                    let _ = started_tx.send(MockCell::start(&config).await);
+                    let _ = stop_rx.await;
+                });
+            })?;
+        let own_thread = OwnThread {
+            stop: Some(stop),
+            thread: Some(thread),
+        };
+        match started.await {
+            Ok(Ok(mut cell)) => {
+                cell.own_thread = Some(own_thread);
+                Ok(cell)
+            }
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(MockCellError::Config("the mock cell's thread ended".into())),
+        }
     }
 
     pub fn robot_addr(&self) -> SocketAddr {

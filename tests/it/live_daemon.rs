@@ -132,7 +132,11 @@ pub async fn start_cell(options: &Options) -> MockCell {
     cell_config.sensor.seed = options.seed;
     cell_config.max_joint_speed_deg_s = options.joint_speed_deg_s;
     cell_config.settle_error_deg = options.settle_error_deg;
-    MockCell::start(&cell_config).await.expect("mock cell")
+    // On its own thread, like the devices it stands for: a loaded daemon's runtime does not
+    // slow the mock's answers.
+    MockCell::start_on_own_thread(&cell_config)
+        .await
+        .expect("mock cell")
 }
 
 /// The example configuration pointed at `cell`, with `options` applied (no token yet).

@@ -939,6 +939,64 @@ async fn subscribers_get_the_status_then_events_and_status_changes() {
     stopping.await.expect("task").expect("clean shutdown");
 }
 
+fn sample(n: usize) -> Event {
+    Event::Sample {
+        campaign: "c-0001".into(),
+        id: format!("c-0001-s{n:04}"),
+        samples: n,
+        planned: 10,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn routine_progress_is_paced_and_everything_else_goes_out_at_once() {
+    const INTERVAL: Duration = Duration::from_millis(3000);
+    let server = start_server(ANSWERS, |s| s.stream_interval = INTERVAL).await;
+    let engine = server.engine.clone();
+    let mut raw = Raw::connect(server.addr).await;
+    assert_eq!(raw.reply(r#"{"cmd":"subscribe"}"#).await["ok"], true);
+    assert_eq!(raw.line().await.expect("status")["event"], "status");
+
+    // A quiet stream's first sample goes out at once...
+    engine.emit(sample(1));
+    assert_eq!(raw.line().await.expect("sample 1")["samples"], 1);
+    // ... the next one, within the interval, waits: not there a second later ...
+    let held_at = tokio::time::Instant::now();
+    engine.emit(sample(2));
+    assert!(
+        timeout(Duration::from_millis(1000), raw.line())
+            .await
+            .is_err(),
+        "routine progress within the interval was not held"
+    );
+    // ... until a phase change, which takes it along, in order, at once.
+    engine.emit(Event::Phase {
+        campaign: "c-0001".into(),
+        phase: Phase::WaitingForJig,
+        reason: None,
+    });
+    let held = raw.line().await.expect("sample 2");
+    let phase = raw.line().await.expect("phase");
+    assert!(
+        held_at.elapsed() < INTERVAL,
+        "the phase change waited for the interval"
+    );
+    assert_eq!(held["samples"], 2);
+    assert_eq!(phase["phase"], "waiting_for_jig");
+
+    // Held progress goes out when the interval is over, with only the latest status.
+    engine.emit(sample(3));
+    engine.status.send_modify(|s| s.robot = "moving".into());
+    engine.status.send_modify(|s| s.robot = "connected".into());
+    assert!(timeout(Duration::from_millis(1000), raw.line())
+        .await
+        .is_err());
+    assert_eq!(raw.line().await.expect("sample 3")["samples"], 3);
+    let status = raw.line().await.expect("status");
+    assert_eq!(status["event"], "status");
+    assert_eq!(status["status"]["robot"], "connected");
+}
+
 #[tokio::test]
 async fn a_lagging_subscriber_is_told_what_it_missed() {
     // A single-threaded runtime: while this test sends, the server's connection task cannot

@@ -154,14 +154,14 @@ async fn accept(listener: &TcpListener) -> (TcpStream, SocketAddr) {
 const BATCH_BYTES: usize = 64 * 1024;
 
 /// Appends the stream lines that are ready now, in the order the subscription loop would send
-/// them (events first, then a status change): one write per wake-up instead of one per line,
-/// which halves the system calls of every subscriber while a campaign runs.
+/// them (events first, then a status change): one write per wake-up instead of one per line.
+/// Returns whether it stopped at the size cap with events still waiting.
 fn gather_ready(
     batch: &mut Vec<u8>,
     events: &mut broadcast::Receiver<Event>,
     status: &mut watch::Receiver<Status>,
     status_open: bool,
-) {
+) -> bool {
     while batch.len() < BATCH_BYTES {
         match events.try_recv() {
             Ok(event) => batch.extend(StreamLine::Engine(event).to_line()),
@@ -174,10 +174,12 @@ fn gather_ready(
             }
         }
     }
+    let more = batch.len() >= BATCH_BYTES && !events.is_empty();
     if status_open && status.has_changed().unwrap_or(false) {
         let line = StreamLine::Status(Box::new(status.borrow_and_update().clone()));
         batch.extend(line.to_line());
     }
+    more
 }
 
 /// Tells an over-the-limit client why, and closes.
@@ -419,6 +421,8 @@ impl Connection {
         }
         let mut scratch = [0u8; 1024];
         let mut status_open = true;
+        let mut next_write_at = Instant::now();
+        let mut backlog = false;
         loop {
             // Biased, in this order: what the engine published before a shutdown still goes
             // out before the `shutdown` line.
@@ -443,12 +447,28 @@ impl Connection {
                 },
             };
             let last = line == StreamLine::Shutdown;
+            let urgent = match &line {
+                StreamLine::Engine(event) => !event.is_progress(),
+                StreamLine::Status(_) => false,
+                StreamLine::Lagged { .. } | StreamLine::Shutdown => true,
+            };
             let mut batch = line.to_line();
             if !last {
                 // Let the engine finish what it is announcing (a pose's `sample` event is
-                // followed at once by its status change), then send all of it in one write.
+                // followed at once by its status change). Routine progress within the stream
+                // interval of the previous write waits for the next one, so a fast campaign
+                // costs each subscriber a bounded number of writes; anything that is not
+                // routine progress (a phase, a skipped pose, a device change) goes out at
+                // once, with everything before it.
                 tokio::task::yield_now().await;
-                gather_ready(&mut batch, &mut events, &mut status, status_open);
+                if !urgent
+                    && !self
+                        .gather_until(next_write_at, &mut batch, &mut events)
+                        .await
+                {
+                    return End::Quiet;
+                }
+                backlog = gather_ready(&mut batch, &mut events, &mut status, status_open);
             }
             if self.write(&batch).await.is_err() {
                 tracing::debug!(peer = %self.peer, "subscriber dropped: not reading");
@@ -458,7 +478,53 @@ impl Connection {
                 close_gracefully(self.reader.get_mut(), &mut self.writer).await;
                 return End::Quiet;
             }
+            // A backlog beyond one write's cap goes out without pause, or a burst of events
+            // could outgrow the broadcast buffer while this subscriber waits.
+            next_write_at = if backlog {
+                Instant::now()
+            } else {
+                Instant::now() + self.shared.settings.stream_interval
+            };
         }
+    }
+
+    /// Appends the events that arrive until `when`, until one that must not wait, until
+    /// shutdown, or until the batch is full, reading and ignoring what the peer sends. False
+    /// when the peer left meanwhile.
+    async fn gather_until(
+        &mut self,
+        when: Instant,
+        batch: &mut Vec<u8>,
+        events: &mut broadcast::Receiver<Event>,
+    ) -> bool {
+        let mut scratch = [0u8; 1024];
+        while Instant::now() < when && batch.len() < BATCH_BYTES {
+            tokio::select! {
+                biased;
+                event = events.recv() => match event {
+                    Ok(event) => {
+                        let urgent = !event.is_progress();
+                        batch.extend(StreamLine::Engine(event).to_line());
+                        if urgent {
+                            break;
+                        }
+                    }
+                    Err(broadcast::error::RecvError::Lagged(missed)) => {
+                        batch.extend(StreamLine::Lagged { missed }.to_line());
+                        break;
+                    }
+                    // Left to the loop, which ends the stream with `shutdown`.
+                    Err(broadcast::error::RecvError::Closed) => break,
+                },
+                _ = tokio::time::sleep_until(when) => break,
+                _ = self.stop.wait_for(|&stop| stop) => break,
+                read = self.reader.get_mut().read(&mut scratch) => match read {
+                    Ok(0) | Err(_) => return false,
+                    Ok(_) => {}
+                },
+            }
+        }
+        true
     }
 
     /// Writes one line within the write timeout; a peer that does not read loses its

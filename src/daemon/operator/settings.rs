@@ -34,6 +34,9 @@ pub struct OperatorConfig {
     pub engine_timeout_ms: u64,
     /// Bad requests (malformed or unauthorized) one connection may send before it is closed.
     pub max_bad_requests: u32,
+    /// Shortest time between two writes to one subscriber, ms: what arrives meanwhile goes out
+    /// together in the next write (every event, and the latest status). 0 writes at once.
+    pub stream_interval_ms: u64,
 }
 
 impl Default for OperatorConfig {
@@ -48,6 +51,9 @@ impl Default for OperatorConfig {
             write_timeout_ms: 10_000,
             engine_timeout_ms: 30_000,
             max_bad_requests: 16,
+            // A progress display needs no more than 20 updates a second, and 200 subscribers
+            // then cost a bounded share of the CPU however fast the campaign runs.
+            stream_interval_ms: 50,
         }
     }
 }
@@ -65,6 +71,7 @@ pub struct OperatorSettings {
     pub write_timeout: Duration,
     pub engine_timeout: Duration,
     pub max_bad_requests: u32,
+    pub stream_interval: Duration,
 }
 
 /// A configuration the daemon must refuse to start with. The service maps every variant to its
@@ -119,6 +126,7 @@ impl OperatorConfig {
         let write = in_range("write_timeout_ms", self.write_timeout_ms, 100, 600_000)?;
         let engine = in_range("engine_timeout_ms", self.engine_timeout_ms, 100, 3_600_000)?;
         let max_bad = in_range("max_bad_requests", self.max_bad_requests.into(), 1, 10_000)?;
+        let stream_interval = in_range("stream_interval_ms", self.stream_interval_ms, 0, 10_000)?;
         let token = match &self.token_file {
             Some(path) => Some(Token::load_file(path)?),
             None => None,
@@ -139,6 +147,7 @@ impl OperatorConfig {
             write_timeout: Duration::from_millis(write),
             engine_timeout: Duration::from_millis(engine),
             max_bad_requests: max_bad as u32,
+            stream_interval: Duration::from_millis(stream_interval),
         })
     }
 }
@@ -157,6 +166,7 @@ impl OperatorSettings {
             write_timeout: Duration::from_millis(defaults.write_timeout_ms),
             engine_timeout: Duration::from_millis(defaults.engine_timeout_ms),
             max_bad_requests: defaults.max_bad_requests,
+            stream_interval: Duration::from_millis(defaults.stream_interval_ms),
         }
     }
 }
@@ -239,5 +249,14 @@ mod tests {
             .validate()
             .expect_err("tiny");
         assert!(err.to_string().contains("max_line_bytes"), "{err}");
+        let err = from_toml("stream_interval_ms = 60000")
+            .expect("parses")
+            .validate()
+            .expect_err("a minute between progress lines");
+        assert!(
+            err.to_string()
+                .contains("operator.stream_interval_ms = 60000: must be between 0 and 10000"),
+            "{err}"
+        );
     }
 }
