@@ -497,6 +497,53 @@ async fn reconnects_follow_the_backoff_over_duplex_streams() {
     );
 }
 
+/// STOP over a lost link: one reconnect try, no backoff, and the failure is said at once.
+#[tokio::test(start_paused = true)]
+async fn stop_over_a_lost_link_fails_at_once_without_the_backoff() {
+    let robot = mock();
+    let attempts = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let connector = {
+        let robot = robot.clone();
+        let attempts = attempts.clone();
+        FnConnector::new("duplex", move || {
+            let robot = robot.clone();
+            let n = attempts.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            async move {
+                if n == 0 {
+                    let (host, robot_end) = tokio::io::duplex(4096);
+                    tokio::spawn(async move { robot.serve_stream(robot_end).await });
+                    Ok(host)
+                } else {
+                    Err(std::io::Error::new(
+                        std::io::ErrorKind::ConnectionRefused,
+                        "refused",
+                    ))
+                }
+            }
+        })
+    };
+    let mut client = RobotClient::new(connector, settings(), limits()).unwrap();
+    client.identify().await.unwrap();
+    robot.drop_links();
+    tokio::task::yield_now().await;
+    let started = Instant::now();
+    let err = client.stop().await.expect_err("nobody to stop");
+    assert_eq!(started.elapsed(), Duration::ZERO, "no backoff sleep");
+    assert!(
+        matches!(err, RobotError::Connect { attempts: 1, .. }),
+        "{err:?}"
+    );
+    // Connects: the first, then one try for STOP.
+    assert_eq!(attempts.load(std::sync::atomic::Ordering::SeqCst), 2);
+    // Any other request still follows the whole backoff schedule (3 attempts, 5 + 10 ms).
+    let started = Instant::now();
+    assert!(matches!(
+        client.state().await,
+        Err(RobotError::Connect { attempts: 3, .. })
+    ));
+    assert_eq!(started.elapsed(), Duration::from_millis(5 + 10));
+}
+
 /// A hand-written robot side that first answers with a wrong sequence number.
 #[tokio::test]
 async fn replies_with_another_sequence_number_are_skipped() {

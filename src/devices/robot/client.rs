@@ -175,7 +175,8 @@ impl<C: Connector> RobotClient<C> {
 
     /// Opens the link if needed: connect attempts spaced by the backoff, each followed by an
     /// `ID` handshake that checks protocol version and axis count.
-    async fn ensure_connected(&mut self) -> Result<(), RobotError> {
+    /// Connects when there is no link, trying `max_attempts` times along the backoff schedule.
+    async fn ensure_connected(&mut self, max_attempts: u32) -> Result<(), RobotError> {
         if self.link.is_some() {
             return Ok(());
         }
@@ -208,7 +209,7 @@ impl<C: Connector> RobotClient<C> {
                 ),
             };
             self.stats.connect_failures += 1;
-            if attempt >= backoff.max_attempts() {
+            if attempt >= max_attempts {
                 return Err(failure);
             }
             sleep(backoff.delay_after(attempt)).await;
@@ -338,11 +339,22 @@ impl<C: Connector> RobotClient<C> {
     /// A request that may be repeated without effect on the robot: retried on timeout or
     /// link loss, reconnecting in between.
     async fn request_repeatable(&mut self, request: Request) -> Result<Reply, RobotError> {
+        let connect_attempts = self.settings.backoff.max_attempts();
+        self.request_repeatable_within(request, connect_attempts)
+            .await
+    }
+
+    /// [`Self::request_repeatable`], reconnecting at most `connect_attempts` times per try.
+    async fn request_repeatable_within(
+        &mut self,
+        request: Request,
+        connect_attempts: u32,
+    ) -> Result<Reply, RobotError> {
         let attempts = 1 + self.settings.read_retries;
         let mut attempt = 0;
         loop {
             attempt += 1;
-            self.ensure_connected().await?;
+            self.ensure_connected(connect_attempts).await?;
             match self.exchange(&request).await {
                 Ok(reply) => return Ok(reply),
                 Err(e @ (RobotError::Timeout { .. } | RobotError::Disconnected { .. }))
@@ -392,8 +404,11 @@ impl<C: Connector> RobotClient<C> {
         }
     }
 
+    /// STOP. Over a lost link it tries one reconnect, without the backoff: whoever stops the
+    /// robot (an abort, a fault, SIGTERM) must learn at once when the STOP cannot get through,
+    /// not after the backoff schedule a campaign step would wait through.
     pub async fn stop(&mut self) -> Result<(), RobotError> {
-        match self.request_repeatable(Request::Stop).await? {
+        match self.request_repeatable_within(Request::Stop, 1).await? {
             Reply::Ok => Ok(()),
             other => Err(unexpected("STOP", other)),
         }
