@@ -451,31 +451,41 @@ async fn an_unplugged_pty_reports_disconnect_then_connect_failure() {
     assert!(client.stats().connect_failures >= 3);
 }
 
+/// In-memory links to `robot`: connection attempt `n` (counted from 0 in the returned
+/// counter) reaches it when `reaches(n)`, and is refused otherwise.
+fn duplex_connector(
+    robot: &MockRobot,
+    reaches: impl Fn(u32) -> bool + Send + Sync + 'static,
+) -> (impl Connector, std::sync::Arc<std::sync::atomic::AtomicU32>) {
+    let attempts = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let counter = attempts.clone();
+    let robot = robot.clone();
+    let connector = FnConnector::new("duplex", move || {
+        let robot = robot.clone();
+        let n = counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        let reaches = reaches(n);
+        async move {
+            if reaches {
+                let (host, robot_end) = tokio::io::duplex(4096);
+                tokio::spawn(async move { robot.serve_stream(robot_end).await });
+                Ok(host)
+            } else {
+                Err(std::io::Error::new(
+                    std::io::ErrorKind::ConnectionRefused,
+                    "refused",
+                ))
+            }
+        }
+    });
+    (connector, attempts)
+}
+
 /// In-memory links on paused time: the backoff schedule is exact.
 #[tokio::test(start_paused = true)]
 async fn reconnects_follow_the_backoff_over_duplex_streams() {
     let robot = mock();
-    let attempts = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
-    let connector = {
-        let robot = robot.clone();
-        let attempts = attempts.clone();
-        FnConnector::new("duplex", move || {
-            let robot = robot.clone();
-            let n = attempts.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-            async move {
-                if n == 0 || n >= 3 {
-                    let (host, robot_end) = tokio::io::duplex(4096);
-                    tokio::spawn(async move { robot.serve_stream(robot_end).await });
-                    Ok(host)
-                } else {
-                    Err(std::io::Error::new(
-                        std::io::ErrorKind::ConnectionRefused,
-                        "refused",
-                    ))
-                }
-            }
-        })
-    };
+    // Connection attempt n (0-based) reaches the robot for n = 0 and from 3 on.
+    let (connector, attempts) = duplex_connector(&robot, |n| n == 0 || n >= 3);
     let mut client = RobotClient::new(connector, settings(), limits()).unwrap();
     client.identify().await.unwrap();
     robot.drop_links();
@@ -501,27 +511,8 @@ async fn reconnects_follow_the_backoff_over_duplex_streams() {
 #[tokio::test(start_paused = true)]
 async fn stop_over_a_lost_link_fails_at_once_without_the_backoff() {
     let robot = mock();
-    let attempts = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
-    let connector = {
-        let robot = robot.clone();
-        let attempts = attempts.clone();
-        FnConnector::new("duplex", move || {
-            let robot = robot.clone();
-            let n = attempts.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-            async move {
-                if n == 0 {
-                    let (host, robot_end) = tokio::io::duplex(4096);
-                    tokio::spawn(async move { robot.serve_stream(robot_end).await });
-                    Ok(host)
-                } else {
-                    Err(std::io::Error::new(
-                        std::io::ErrorKind::ConnectionRefused,
-                        "refused",
-                    ))
-                }
-            }
-        })
-    };
+    // Only the first connection attempt reaches the robot.
+    let (connector, attempts) = duplex_connector(&robot, |n| n == 0);
     let mut client = RobotClient::new(connector, settings(), limits()).unwrap();
     client.identify().await.unwrap();
     robot.drop_links();

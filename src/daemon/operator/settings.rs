@@ -34,8 +34,10 @@ pub struct OperatorConfig {
     pub engine_timeout_ms: u64,
     /// Bad requests (malformed or unauthorized) one connection may send before it is closed.
     pub max_bad_requests: u32,
-    /// Shortest time between two writes to one subscriber, ms: what arrives meanwhile goes out
-    /// together in the next write (every event, and the latest status). 0 writes at once.
+    /// Shortest time between two writes of routine progress (samples, status changes) to one
+    /// subscriber, ms: what arrives meanwhile goes out together in the next write, every event
+    /// and the latest status; any other event goes out at once and takes it along. 0 writes
+    /// everything at once.
     pub stream_interval_ms: u64,
 }
 

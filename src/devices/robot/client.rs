@@ -173,9 +173,8 @@ impl<C: Connector> RobotClient<C> {
         }
     }
 
-    /// Opens the link if needed: connect attempts spaced by the backoff, each followed by an
-    /// `ID` handshake that checks protocol version and axis count.
-    /// Connects when there is no link, trying `max_attempts` times along the backoff schedule.
+    /// Opens the link if needed: up to `max_attempts` connect attempts spaced by the backoff,
+    /// each followed by an `ID` handshake that checks protocol version and axis count.
     async fn ensure_connected(&mut self, max_attempts: u32) -> Result<(), RobotError> {
         if self.link.is_some() {
             return Ok(());
