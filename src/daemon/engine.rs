@@ -24,7 +24,9 @@ use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, La
 use crate::core::jig::FivePoints;
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::profile::{extract_five_points, label_reported_points};
-use crate::devices::robot::{MotionLimits as RobotLimits, MoveTarget, RobotController, RobotError};
+use crate::devices::robot::{
+    ControllerState, MotionLimits as RobotLimits, MoveTarget, RobotController, RobotError,
+};
 use crate::devices::sensor::{LineSensor, Measurement, SensorError};
 use crate::format::dataset::Dataset;
 use serde_json::{json, Value};
@@ -124,6 +126,23 @@ impl Health {
             Err(e) => {
                 self.robot = format!("error: {e}");
                 Err(format!("robot: {e}"))
+            }
+        }
+    }
+
+    /// Notes a STATE reading: the robot's health then says whether the controller can move
+    /// (`connected`, or `connected: the controller is e-stopped`, ...), and a controller that
+    /// cannot becomes the reason.
+    fn robot_ready(
+        &mut self,
+        outcome: Result<ControllerState, RobotError>,
+    ) -> Result<ControllerState, String> {
+        let state = self.robot(outcome)?;
+        match state_problem(&state) {
+            None => Ok(state),
+            Some(problem) => {
+                self.robot = format!("{CONNECTED}: {problem}");
+                Err(problem)
             }
         }
     }
@@ -778,12 +797,9 @@ async fn verify_job<R: RobotController, S: LineSensor>(
 ) -> Result<f64, EngineError> {
     let mut origins = Vec::new();
     for q in poses {
-        let state = health
-            .robot(devices.robot.state().await)
+        health
+            .robot_ready(devices.robot.state().await)
             .map_err(EngineError::Device)?;
-        if let Some(problem) = state_problem(&state) {
-            return Err(EngineError::Device(problem));
-        }
         let joints = move_to_pose(devices, health, settings, q)
             .await
             .map_err(EngineError::Device)?;
@@ -955,11 +971,8 @@ async fn preflight<R: RobotController, S: LineSensor>(
         ));
     }
     let state = health
-        .robot(devices.robot.state().await)
+        .robot_ready(devices.robot.state().await)
         .map_err(|e| format!("preflight: {e}"))?;
-    if let Some(problem) = state_problem(&state) {
-        return Err(format!("preflight: {problem}"));
-    }
     if state.in_motion {
         return Err(
             "preflight: the robot is still moving (wait until it stops, then resume)".into(),
@@ -1087,7 +1100,7 @@ async fn plan_placement(
     Ok(Next::Stay)
 }
 
-fn state_problem(state: &crate::devices::robot::ControllerState) -> Option<String> {
+fn state_problem(state: &ControllerState) -> Option<String> {
     if state.estop {
         Some("the controller is e-stopped".into())
     } else if !state.servo_on {
@@ -1210,10 +1223,9 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();
     let at = |e: String| format!("pose {id}: {e}");
-    let state = health.robot(devices.robot.state().await).map_err(at)?;
-    if let Some(problem) = state_problem(&state) {
-        return Err(at(problem));
-    }
+    health
+        .robot_ready(devices.robot.state().await)
+        .map_err(at)?;
     let joints_deg = move_to_pose(devices, health, settings, &q)
         .await
         .map_err(at)?;

@@ -618,6 +618,19 @@ async fn check_pause(
             return Err(format!("the device status says {d:?} after {reason}"));
         }
     }
+    // A controller that cannot move says why in the robot's status too, not just `connected`.
+    let says = |words: &[&str]| words.iter().any(|w| status.robot.contains(w));
+    let robot_status_ok = match fault {
+        Fault::EStop => says(&["e-stopped", "emergency stop"]),
+        Fault::ErrorCode => says(&["fault 7"]),
+        _ => true,
+    };
+    if !robot_status_ok {
+        return Err(format!(
+            "the robot status says {:?} after {reason}",
+            status.robot
+        ));
+    }
     let campaign = status.campaign.ok_or("no campaign in the status")?;
     if campaign.phase != Phase::Paused || campaign.reason.as_deref() != Some(reason) {
         return Err(format!("status does not show the pause: {campaign:?}"));
