@@ -8,7 +8,7 @@
 
 use crate::core::fov::SensorFov;
 use crate::core::identify::ParamId;
-use crate::core::jig::{Jig, JigString, StringId};
+use crate::core::jig::{Jig, JigError};
 use crate::core::plan::PlanOptions;
 use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
 use crate::core::profile::ExtractionSettings;
@@ -70,17 +70,9 @@ fn default_speed() -> f64 {
     10.0
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RawJig {
-    /// Side `a` of the triangle, mm.
-    pub side: f64,
-    /// Height `h` of the prism, mm.
-    pub height: f64,
-    /// Measured string end points in `{J}` (from-end, to-end), mm, keyed `A Bp B Cp C`.
-    #[serde(default)]
-    pub strings: Option<BTreeMap<String, [[f64; 3]; 2]>>,
-}
+/// `[jig]`: the same shape as a dataset's `jig` (the nominal prism, optionally its measured
+/// strings keyed `A Bp B Cp C`, each `[from, to]` in `{J}`, mm).
+pub type RawJig = crate::format::dataset::JigFile;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -656,29 +648,14 @@ impl Settings {
 
 fn jig_from_raw(raw: &RawJig) -> Result<Jig, Problem> {
     let path = |k: &str| FieldPath::at(&[key("jig"), key(k)]);
-    let ideal = Jig::ideal(raw.side, raw.height).map_err(|e| (path("side"), e.to_string()))?;
-    let Some(strings) = &raw.strings else {
-        return Ok(ideal);
-    };
-    let mut out: [JigString; 5] = ideal.strings;
-    for k in strings.keys() {
-        if StringId::from_key(k).is_none() {
-            return Err((
-                path("strings"),
-                format!("unknown string `{k}` (expected A, Bp, B, Cp, C)"),
-            ));
-        }
-    }
-    for id in StringId::ALL {
-        let [f, t] = strings
-            .get(id.key())
-            .ok_or_else(|| (path("strings"), format!("string {} is missing", id.key())))?;
-        out[id.index()] = JigString {
-            from_jig: nalgebra::Point3::new(f[0], f[1], f[2]),
-            to_jig: nalgebra::Point3::new(t[0], t[1], t[2]),
+    raw.core_jig().map_err(|e| {
+        let field = match e {
+            JigError::BadSide(_) => path("side"),
+            JigError::BadHeight(_) => path("height"),
+            JigError::BadString(id) => FieldPath::at(&[key("jig"), key("strings"), key(id.key())]),
         };
-    }
-    Jig::measured(raw.side, raw.height, out).map_err(|e| (path("strings"), e.to_string()))
+        (field, e.to_string())
+    })
 }
 
 fn campaign_from_raw(
@@ -857,5 +834,47 @@ mod tests {
         assert!(err(&bad).contains("sensor.pose_convention"));
         let bad = EXAMPLE.replacen("default = \"default\"", "default = \"nope\"", 1);
         assert!(err(&bad).contains("no campaign named `nope`"));
+    }
+
+    /// The ideal jig's strings, as a `strings = {...}` TOML value, with `edit` applied.
+    fn measured_jig(edit: impl Fn(&mut toml::Table)) -> String {
+        let ideal = Jig::ideal(60.0, 80.0).unwrap();
+        let mut table = toml::Table::new();
+        for id in crate::core::jig::StringId::ALL {
+            let s = ideal.string(id);
+            let ends = [s.from_jig, s.to_jig]
+                .map(|p| toml::Value::Array(vec![p.x.into(), p.y.into(), p.z.into()]));
+            table.insert(id.key().into(), toml::Value::Array(ends.to_vec()));
+        }
+        edit(&mut table);
+        let strings = toml::Value::Table(table).to_string();
+        EXAMPLE.replacen(
+            "height = 80.0\n",
+            &format!("height = 80.0\nstrings = {strings}\n"),
+            1,
+        )
+    }
+
+    #[test]
+    fn a_measured_jig_is_read_and_its_mistakes_are_named() {
+        let text = measured_jig(|t| {
+            t["B"][1][2] = toml::Value::Float(0.4);
+        });
+        let s = parse(&text, "t.toml").expect("a measured jig");
+        let b = s.jig.string(crate::core::jig::StringId::B);
+        assert!((b.to_jig.z - 0.4).abs() < 1e-12, "{b:?}");
+
+        let e = err(&measured_jig(|t| {
+            t.remove("Cp");
+        }));
+        assert!(e.contains("jig.strings") && e.contains("Cp"), "{e}");
+        let e = err(&measured_jig(|t| {
+            t.insert("D".into(), toml::Value::Array(vec![]));
+        }));
+        assert!(e.contains("jig.strings") && e.contains("`D`"), "{e}");
+        let e = err(&measured_jig(|t| {
+            t["A"][1] = t["A"][0].clone();
+        }));
+        assert!(e.contains("jig.strings.A"), "{e}");
     }
 }

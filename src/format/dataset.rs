@@ -691,21 +691,26 @@ impl DatasetFile {
 impl JigFile {
     /// The core jig: the ideal prism, or the measured strings when given.
     pub fn to_jig(&self) -> Result<Jig, DatasetError> {
-        let jig_error = |e: JigError| match e {
+        self.core_jig().map_err(|e| match e {
             JigError::BadSide(_) => DatasetError::field("jig.side", e.to_string()),
             JigError::BadHeight(_) => DatasetError::field("jig.height", e.to_string()),
             JigError::BadString(id) => {
                 DatasetError::field(format!("jig.strings.{}", id.key()), e.to_string())
             }
-        };
+        })
+    }
+
+    /// [`JigFile::to_jig`] with the core's error, for a reader that names fields its own way
+    /// (the daemon configuration's `[jig]` is this type too).
+    pub fn core_jig(&self) -> Result<Jig, JigError> {
         match &self.strings {
-            None => Jig::ideal(self.side, self.height).map_err(jig_error),
+            None => Jig::ideal(self.side, self.height),
             Some(s) => {
                 let strings = s.as_array().map(|ends| JigString {
                     from_jig: Point3::from(ends.0[0].0),
                     to_jig: Point3::from(ends.0[1].0),
                 });
-                Jig::measured(self.side, self.height, strings).map_err(jig_error)
+                Jig::measured(self.side, self.height, strings)
             }
         }
     }
