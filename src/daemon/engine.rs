@@ -34,7 +34,7 @@ use std::future::Future;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::mpsc;
 
 /// The devices the engine drives.
 pub struct Devices<R, S> {
@@ -401,11 +401,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 robot: self.health.robot.clone(),
                 sensor: self.health.sensor.clone(),
                 campaign: Some(cur.status()),
-                active_calibration: self.store.active().ok().flatten().map(|c| c.id),
+                active_calibration: self.active_calibration.clone(),
             },
         };
         let settings = self.settings.clone();
-        let events = inbox.events.clone();
         let health = &mut self.health;
         let outcome = match cur.record.phase {
             Phase::Preflight => {
@@ -418,15 +417,8 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
-                    let step = measure_pose(
-                        &mut self.devices,
-                        health,
-                        &settings,
-                        &self.store,
-                        cur,
-                        k,
-                        &events,
-                    );
+                    let step =
+                        measure_pose(&mut self.devices, health, &settings, &self.store, cur, k);
                     race(step, &mut inbox.commands, &passive).await
                 }
                 None => Raced::Done(Ok(end_of_placement(cur))),
@@ -438,15 +430,15 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             _ => return,
         };
         match outcome {
-            Raced::Done(Ok(next)) => self.apply(next, &inbox.events),
-            Raced::Done(Err(reason)) => self.transition(Phase::Paused, Some(reason), &inbox.events),
+            Raced::Done(Ok(next)) => self.apply(next, inbox),
+            Raced::Done(Err(reason)) => self.transition(Phase::Paused, Some(reason), inbox),
             Raced::Abort(req) => {
                 // The step was dropped above (inside `race`); stop whatever motion it started.
                 let stop = self.devices.robot.stop().await;
                 self.transition(
                     Phase::Aborted,
                     Some("aborted by the operator".into()),
-                    &inbox.events,
+                    inbox,
                 );
                 let _ = req.reply.send(Ok(abort_reply(&stop)));
             }
@@ -456,10 +448,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     }
 
     /// Applies the result of a unit of work.
-    fn apply(&mut self, next: Next, events: &broadcast::Sender<Event>) {
+    fn apply(&mut self, next: Next, inbox: &EngineInbox) {
         match next {
             Next::Stay => {}
-            Next::Phase(phase, reason) => self.transition(phase, reason, events),
+            Next::Announce(event) => self.announce(event, inbox),
+            Next::Phase(phase, reason) => self.transition(phase, reason, inbox),
             Next::Identified(out) => {
                 let Some(cur) = self.current.as_mut() else {
                     return;
@@ -469,29 +462,31 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     .save_result(&cur.record.id, &out.result, &out.report)
                 {
                     Ok(()) => {
-                        let _ = events.send(Event::Result {
+                        let _ = inbox.events.send(Event::Result {
                             campaign: cur.record.id.clone(),
                             summary: out.summary.clone(),
                         });
-                        self.transition(Phase::AwaitingDecision, None, events);
+                        self.transition(Phase::AwaitingDecision, None, inbox);
                     }
                     Err(e) => self.transition(
                         Phase::Paused,
                         Some(format!("cannot save the result: {e}")),
-                        events,
+                        inbox,
                     ),
                 }
             }
         }
     }
 
-    /// Moves the campaign to `phase`, persisting before announcing.
-    fn transition(
-        &mut self,
-        phase: Phase,
-        reason: Option<String>,
-        events: &broadcast::Sender<Event>,
-    ) {
+    /// Publishes the status, then sends `event`: whoever hears an event and asks for the
+    /// status sees what the event announced.
+    fn announce(&mut self, event: Event, inbox: &EngineInbox) {
+        self.publish(inbox);
+        let _ = inbox.events.send(event);
+    }
+
+    /// Moves the campaign to `phase`, persisting and publishing the status before announcing.
+    fn transition(&mut self, phase: Phase, reason: Option<String>, inbox: &EngineInbox) {
         let Some(cur) = self.current.as_mut() else {
             return;
         };
@@ -511,11 +506,12 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 (Phase::Paused, cur.record.reason.clone())
             }
         };
-        let _ = events.send(Event::Phase {
+        let event = Event::Phase {
             campaign: cur.record.id.clone(),
             phase,
             reason,
-        });
+        };
+        self.announce(event, inbox);
     }
 
     async fn handle(&mut self, req: Request, inbox: &EngineInbox) {
@@ -532,7 +528,6 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         command: Command,
         inbox: &EngineInbox,
     ) -> Result<Value, EngineError> {
-        let events = &inbox.events;
         let phase = self.current.as_ref().map(|c| c.record.phase);
         match command {
             Command::Status => to_value(&self.status()),
@@ -560,13 +555,13 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let dataset = Dataset::new(self.empty_data(&record));
                 let id = record.id.clone();
                 self.current = Some(Current { record, dataset });
-                self.transition(Phase::Preflight, None, events);
+                self.transition(Phase::Preflight, None, inbox);
                 Ok(json!({"campaign": id}))
             }
             Command::Continue => {
                 let cur = self.expect_phase(&[Phase::WaitingForJig])?;
                 cur.record.placement += 1;
-                self.transition(Phase::Measuring, None, events);
+                self.transition(Phase::Measuring, None, inbox);
                 Ok(json!({"placement": self.current.as_ref().map(|c| c.status().placement_name)}))
             }
             Command::Resume => {
@@ -581,7 +576,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Phase::Preflight
                 };
                 self.health.retrying();
-                self.transition(next, None, events);
+                self.transition(next, None, inbox);
                 Ok(json!({"phase": next}))
             }
             Command::Abort => {
@@ -592,7 +587,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.transition(
                     Phase::Aborted,
                     Some(format!("aborted by the operator while {}", phase_name(p))),
-                    events,
+                    inbox,
                 );
                 Ok(abort_reply(&stop))
             }
@@ -620,7 +615,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         self.store.accept(record).map_err(storage)?
                     }
                 };
-                self.transition(Phase::Accepted, None, events);
+                self.transition(Phase::Accepted, None, inbox);
                 Ok(json!({"calibration": record.id, "t_flange_sensor": record.t_flange_sensor}))
             }
             Command::Reject => {
@@ -628,7 +623,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.transition(
                     Phase::Rejected,
                     Some("rejected by the operator".into()),
-                    events,
+                    inbox,
                 );
                 Ok(json!({"rejected": true}))
             }
@@ -874,6 +869,8 @@ async fn race<T>(
 /// What a unit of work leads to.
 enum Next {
     Stay,
+    /// Something happened that subscribers are told of (a sample saved, a pose skipped).
+    Announce(Event),
     Phase(Phase, Option<String>),
     Identified(super::identify::IdentifyOutput),
 }
@@ -1217,7 +1214,6 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     store: &Store,
     cur: &mut Current,
     k: usize,
-    events: &broadcast::Sender<Event>,
 ) -> Result<Next, String> {
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
@@ -1258,13 +1254,12 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
                     .map_err(|e| format!("cannot save sample {id}: {e}"))?
                     .map_err(|e| format!("cannot save sample {id}: {e}"))?;
                 cur.dataset = next;
-                let _ = events.send(Event::Sample {
+                return Ok(Next::Announce(Event::Sample {
                     campaign: cur.record.id.clone(),
                     id,
                     samples: cur.dataset.data.samples.len(),
                     planned: cur.record.planned(),
-                });
-                return Ok(Next::Stay);
+                }));
             }
             Err(reason) => last_reason = reason,
         }
@@ -1283,12 +1278,11 @@ async fn measure_pose<R: RobotController, S: LineSensor>(
     store
         .save_record(&cur.record)
         .map_err(|e| format!("cannot record the skip of {id}: {e}"))?;
-    let _ = events.send(Event::Skipped {
+    Ok(Next::Announce(Event::Skipped {
         campaign: cur.record.id.clone(),
         pose: id,
         reason: last_reason,
-    });
-    Ok(Next::Stay)
+    }))
 }
 
 /// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern

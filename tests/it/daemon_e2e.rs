@@ -4,7 +4,7 @@
 //! configuration and `scpcal demo`.
 
 use super::daemon_harness::*;
-use scpcal::daemon::api::{Command, Phase};
+use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::operator::ClientError;
 use serde_json::Value;
 use std::collections::BTreeSet;
@@ -100,6 +100,59 @@ async fn a_full_campaign_over_a_pseudo_terminal_serial_link() {
     daemon.stop().await;
 }
 
+/// Whoever hears an event and then asks for the status sees what the event announced: the
+/// status is published before the event is sent. The engine runs on a thread of its own, so
+/// an operator can be quicker than the engine's next step; the opposite order failed a full
+/// campaign test once on a loaded machine, but the gap is microseconds, so this test catches
+/// a regression only sometimes. The order itself is by construction (`Engine::announce`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_status_already_shows_what_an_event_announced() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    let id = start_named(&mut control, QUICK).await;
+    let (mut samples_checked, mut phases_checked) = (0, 0);
+    loop {
+        let event = events.next().await.expect("the event stream");
+        let now = status(&mut control).await;
+        let campaign = now.campaign.expect("a campaign in the status");
+        assert_eq!(campaign.id, id);
+        match event {
+            Event::Sample { samples, .. } => {
+                // Samples only grow: at least as many as the event announced.
+                assert!(
+                    campaign.samples >= samples,
+                    "event: {samples} samples, status: {}",
+                    campaign.samples
+                );
+                samples_checked += 1;
+            }
+            // Phases that wait for the operator cannot have moved on yet.
+            Event::Phase { phase, .. }
+                if matches!(phase, Phase::WaitingForJig | Phase::AwaitingDecision) =>
+            {
+                assert_eq!(campaign.phase, phase);
+                phases_checked += 1;
+                if phase == Phase::AwaitingDecision {
+                    break;
+                }
+                cell.next_placement().expect("a further placement");
+                control.call(Command::Continue).await.expect("continue");
+            }
+            Event::Phase {
+                phase: phase @ (Phase::Paused | Phase::Failed | Phase::Aborted),
+                reason,
+                ..
+            } => panic!("the campaign stopped: {phase:?} {reason:?}"),
+            _ => {}
+        }
+    }
+    assert!(samples_checked > 0 && phases_checked > 1);
+    daemon.stop().await;
+}
+
 /// One raw request line and its reply, parsed.
 async fn raw_exchange(
     reader: &mut BufReader<tokio::net::tcp::OwnedReadHalf>,
@@ -124,12 +177,7 @@ async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
     let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     events.samples(1).await;
     let moves = cell.robot.counters().moves_received;
 
@@ -187,15 +235,7 @@ async fn abort_mid_move_sends_stop_and_keeps_every_sample() {
     let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
-    let id = control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap()["campaign"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = start_named(&mut control, QUICK).await;
     events.samples(1).await;
     let robot = cell.robot.clone();
     until("the next move", || robot.with_state(|s| s.in_motion())).await;
@@ -226,12 +266,7 @@ async fn abort_mid_move_sends_stop_and_keeps_every_sample() {
         "nothing moves after abort"
     );
     // A new campaign may start after an abort.
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     control.call(Command::Abort).await.unwrap();
     daemon.stop().await;
 }
@@ -245,12 +280,7 @@ async fn accept_then_rollback_keeps_the_whole_history() {
     let mut calibrations = Vec::new();
     for round in 0..2 {
         let mut events = daemon.events().await;
-        control
-            .call(Command::Start {
-                campaign: Some(QUICK.into()),
-            })
-            .await
-            .unwrap();
+        start_named(&mut control, QUICK).await;
         assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
         let accepted = control.call(Command::Accept).await.unwrap();
         calibrations.push(accepted["calibration"].as_str().unwrap().to_string());
@@ -430,12 +460,7 @@ async fn systemd_is_told_ready_status_and_watchdog_and_sigterm_ends_it_cleanly()
     );
 
     let mut events = Events::subscribe(daemon.addr).await;
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     events.samples(2).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     let busy = heard.take(Duration::from_millis(300)).await;
@@ -498,15 +523,7 @@ async fn sigterm_mid_move_sends_stop_persists_interrupted_and_resume_goes_on() {
     let mut daemon = ChildDaemon::spawn(&cfg, &[], None).await;
     let mut events = Events::subscribe(daemon.addr).await;
     let mut control = client(daemon.addr).await;
-    let id = control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap()["campaign"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = start_named(&mut control, QUICK).await;
     events.samples(1).await;
     let robot = cell.robot.clone();
     until("the next move", || robot.with_state(|s| s.in_motion())).await;
@@ -567,15 +584,7 @@ async fn an_accept_cut_short_by_a_power_loss_is_not_recorded_twice() {
     let daemon = Daemon::start(raw.clone()).await;
     let mut control = daemon.client().await;
     let mut events = daemon.events().await;
-    let id = control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap()["campaign"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     let accepted = control.call(Command::Accept).await.unwrap();
     daemon.stop().await;
@@ -613,12 +622,7 @@ async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
         Err(ClientError::Refused(e)) => assert!(e.message.contains("accept one first"), "{e:?}"),
         other => panic!("verify without a calibration: {other:?}"),
     }
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     control.call(Command::Accept).await.unwrap();
 

@@ -267,6 +267,20 @@ pub async fn drive(events: &mut Events, control: &mut OperatorClient, cell: &Moc
     }
 }
 
+/// Starts the campaign named `name`, as `scpcal ctl start NAME` does, and returns its id.
+pub async fn start_named(control: &mut OperatorClient, name: &str) -> String {
+    let reply = control
+        .call(Command::Start {
+            campaign: Some(name.into()),
+        })
+        .await
+        .unwrap_or_else(|e| panic!("start {name}: {e}"));
+    reply["campaign"]
+        .as_str()
+        .unwrap_or_else(|| panic!("start {name}: no campaign id in {reply}"))
+        .to_string()
+}
+
 pub async fn status(control: &mut OperatorClient) -> Status {
     serde_json::from_value(control.call(Command::Status).await.expect("status")).expect("shape")
 }

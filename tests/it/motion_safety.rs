@@ -205,12 +205,7 @@ async fn abort_reaches_the_controller_as_stop_within_50_ms_while_moving() {
     for round in 0..10 {
         let mut events = daemon.events().await;
         assert!(cell.move_jig_to(0));
-        control
-            .call(Command::Start {
-                campaign: Some(QUICK.into()),
-            })
-            .await
-            .unwrap();
+        start_named(&mut control, QUICK).await;
         // Round 0 aborts the very first move; the others a later one.
         events.samples(round.min(1)).await;
         let moves = cell.robot.counters().moves_received;
@@ -261,12 +256,7 @@ async fn nothing_moves_at_start_up_or_after_a_restart_until_the_operator_says_so
     );
     let mut control = daemon.client().await;
     let mut events = daemon.events().await;
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     events.samples(2).await;
     daemon.stop().await;
 
@@ -315,15 +305,7 @@ async fn a_move_whose_reply_is_lost_is_never_sent_again_without_the_operator() {
             }
         }
     })));
-    let id = control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap()["campaign"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = start_named(&mut control, QUICK).await;
     let End::Stopped(Phase::Paused, Some(reason)) = drive(&mut events, &mut control, &cell).await
     else {
         panic!("expected a pause");
@@ -374,12 +356,7 @@ async fn a_reconnect_while_settling_does_not_resend_the_move() {
             }
             _ => {}
         })));
-    control
-        .call(Command::Start {
-            campaign: Some(QUICK.into()),
-        })
-        .await
-        .unwrap();
+    start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     assert!(
         cell.robot.counters().connections >= 2,
