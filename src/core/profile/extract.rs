@@ -295,30 +295,8 @@ pub fn extract_five_points(
     settings: &ExtractionSettings,
 ) -> Result<Extraction, ExtractionError> {
     settings.validate()?;
-    let [near, far] = settings.depth_window_mm;
-    let valid: Vec<Vector2<f64>> = profile
-        .points_sensor
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|p| p.x.is_finite() && p.y.is_finite())
-        .collect();
-    let mut gated: Vec<Vector2<f64>> = valid
-        .iter()
-        .copied()
-        .filter(|p| (near..=far).contains(&p.y))
-        .collect();
-    let mut quality = ExtractionQuality {
-        valid_points: valid.len(),
-        outside_window: valid.len() - gated.len(),
-        ..ExtractionQuality::default()
-    };
-    if gated.is_empty() {
-        return Err(ExtractionError::NoValidPoints {
-            near_mm: near,
-            far_mm: far,
-        });
-    }
+    let (mut gated, mut quality) =
+        in_depth_window(profile.points_sensor.iter().flatten().copied(), settings)?;
     gated.sort_by(|p, q| p.x.total_cmp(&q.x).then(p.y.total_cmp(&q.y)));
     let clusters = classify(cluster_points(&gated, settings), settings);
 
@@ -354,16 +332,26 @@ pub fn label_reported_points(
     settings: &ExtractionSettings,
 ) -> Result<Extraction, ExtractionError> {
     settings.validate()?;
+    let (gated, quality) = in_depth_window(reported.points_sensor.iter().copied(), settings)?;
+    check_count(gated.len())?;
+    let quality = ExtractionQuality {
+        fewest_points_per_string: 1,
+        ..quality
+    };
+    finish(&gated, jig, settings, Vec::new(), quality)
+}
+
+/// The finite points inside the depth window, and the counts the quality figures start from;
+/// an error naming the window when none is left.
+fn in_depth_window(
+    points: impl Iterator<Item = Vector2<f64>>,
+    settings: &ExtractionSettings,
+) -> Result<(Vec<Vector2<f64>>, ExtractionQuality), ExtractionError> {
     let [near, far] = settings.depth_window_mm;
-    let valid: Vec<Vector2<f64>> = reported
-        .points_sensor
-        .iter()
-        .copied()
+    let mut valid_points = 0;
+    let gated: Vec<Vector2<f64>> = points
         .filter(|p| p.x.is_finite() && p.y.is_finite())
-        .collect();
-    let gated: Vec<Vector2<f64>> = valid
-        .iter()
-        .copied()
+        .inspect(|_| valid_points += 1)
         .filter(|p| (near..=far).contains(&p.y))
         .collect();
     if gated.is_empty() {
@@ -372,14 +360,12 @@ pub fn label_reported_points(
             far_mm: far,
         });
     }
-    check_count(gated.len())?;
     let quality = ExtractionQuality {
-        valid_points: valid.len(),
-        outside_window: valid.len() - gated.len(),
-        fewest_points_per_string: 1,
+        valid_points,
+        outside_window: valid_points - gated.len(),
         ..ExtractionQuality::default()
     };
-    finish(&gated, jig, settings, Vec::new(), quality)
+    Ok((gated, quality))
 }
 
 fn check_count(found: usize) -> Result<(), ExtractionError> {
