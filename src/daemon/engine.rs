@@ -113,21 +113,31 @@ struct Health {
 }
 
 const CONNECTED: &str = "connected";
+
+/// Records a device call's outcome in its health slot: `connected`, or `error: why`; a
+/// failure becomes a reason naming the device.
+fn note<T, E: std::fmt::Display>(
+    slot: &mut String,
+    device: &str,
+    outcome: Result<T, E>,
+) -> Result<T, String> {
+    match outcome {
+        Ok(v) => {
+            *slot = CONNECTED.into();
+            Ok(v)
+        }
+        Err(e) => {
+            *slot = format!("error: {e}");
+            Err(format!("{device}: {e}"))
+        }
+    }
+}
 const RECONNECTING: &str = "reconnecting";
 
 impl Health {
     /// Notes the outcome of a robot call; a failure becomes a reason naming the robot.
     fn robot<T>(&mut self, outcome: Result<T, RobotError>) -> Result<T, String> {
-        match outcome {
-            Ok(v) => {
-                self.robot = CONNECTED.into();
-                Ok(v)
-            }
-            Err(e) => {
-                self.robot = format!("error: {e}");
-                Err(format!("robot: {e}"))
-            }
-        }
+        note(&mut self.robot, "robot", outcome)
     }
 
     /// Notes a STATE reading: the robot's health then says whether the controller can move
@@ -149,16 +159,7 @@ impl Health {
 
     /// Notes the outcome of a sensor call; a failure becomes a reason naming the sensor.
     fn sensor<T>(&mut self, outcome: Result<T, SensorError>) -> Result<T, String> {
-        match outcome {
-            Ok(v) => {
-                self.sensor = CONNECTED.into();
-                Ok(v)
-            }
-            Err(e) => {
-                self.sensor = format!("error: {e}");
-                Err(format!("sensor: {e}"))
-            }
-        }
+        note(&mut self.sensor, "sensor", outcome)
     }
 
     /// The operator resumes: devices in error get another chance.

@@ -267,6 +267,15 @@ pub async fn drive(events: &mut Events, control: &mut OperatorClient, cell: &Moc
     }
 }
 
+/// The joint targets of every MOVE the mock controller received, in order, degrees.
+pub fn move_targets(cell: &MockCell) -> Vec<Vec<f64>> {
+    cell.robot
+        .received_moves()
+        .iter()
+        .map(|m| m.joints_deg.clone())
+        .collect()
+}
+
 /// Starts the campaign named `name`, as `scpcal ctl start NAME` does, and returns its id.
 pub async fn start_named(control: &mut OperatorClient, name: &str) -> String {
     let reply = control

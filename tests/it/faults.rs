@@ -582,12 +582,7 @@ async fn check_pause(
     if cell.robot.counters().moves_received != moves {
         return Err(format!("the robot was sent a MOVE while paused ({reason})"));
     }
-    let targets: Vec<Vec<f64>> = cell
-        .robot
-        .received_moves()
-        .iter()
-        .map(|m| m.joints_deg.clone())
-        .collect();
+    let targets = move_targets(cell);
     for (i, t) in targets.iter().enumerate() {
         if targets[..i].iter().any(|u| max_diff(t, u) < 1e-9) {
             return Err(format!(

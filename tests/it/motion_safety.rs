@@ -369,12 +369,7 @@ async fn a_reconnect_while_settling_does_not_resend_the_move() {
         campaign.planned,
         "every pose measured or skipped, none left behind: {record:?}"
     );
-    let targets: Vec<Vec<f64>> = cell
-        .robot
-        .received_moves()
-        .iter()
-        .map(|m| m.joints_deg.clone())
-        .collect();
+    let targets = move_targets(&cell);
     for (i, t) in targets.iter().enumerate() {
         assert_eq!(moves_to(&cell, t), 1, "MOVE {i} sent once: {targets:?}");
     }
