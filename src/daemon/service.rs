@@ -8,8 +8,8 @@ use super::engine::{Devices, Engine};
 use super::handle::EngineHandle;
 use super::operator;
 use super::store::{Store, StoreError};
-use crate::devices::robot::{MotionLimits, RobotClient};
-use crate::devices::sensor::TcpLineSensor;
+use crate::devices::robot::{AnyRobot, MotionLimits};
+use crate::devices::sensor;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -94,9 +94,9 @@ pub async fn run_on(
         joint_max_deg: settings.limits.joint_max_deg.clone(),
         max_speed_pct: settings.limits.max_speed_pct,
     };
-    let robot = RobotClient::from_config(&settings.links.robot, limits)
+    let robot = AnyRobot::from_config(&settings.links.robot, limits)
         .map_err(|e| ServeError::Setup(format!("links.robot: {e}")))?;
-    let sensor = TcpLineSensor::new(settings.links.sensor.clone())
+    let sensor = sensor::open(&settings.links.sensor)
         .map_err(|e| ServeError::Setup(format!("links.sensor: {e}")))?;
     let operator_settings = settings
         .operator

@@ -19,7 +19,9 @@
 //! - [`limits`]: [`limits::MotionLimits`], checked before any move is sent.
 //! - [`client`]: timeouts, retries of safe requests, reconnection, move completion.
 //! - [`error`]: the error type, [`error::RobotError`].
+//! - [`any`]: [`AnyRobot`], the link a configuration names, dispatching to its protocol.
 
+pub mod any;
 pub mod client;
 pub mod codec;
 pub mod config;
@@ -29,6 +31,7 @@ pub mod limits;
 pub mod message;
 pub mod transport;
 
+pub use any::AnyRobot;
 pub use client::{LinkStats, RobotClient, SettleReport};
 pub use config::{Backoff, ClientSettings, LinkConfig, RobotLinkConfig};
 pub use error::{NotReady, RobotError, StopOutcome};

@@ -36,6 +36,26 @@ pub trait LineSensor: Send {
     fn stats(&self) -> LinkStats;
 }
 
+impl LineSensor for Box<dyn LineSensor> {
+    fn trigger(&mut self) -> BoxFuture<'_, Result<Measurement, SensorError>> {
+        (**self).trigger()
+    }
+
+    fn ping(&mut self) -> BoxFuture<'_, Result<PingReply, SensorError>> {
+        (**self).ping()
+    }
+
+    fn stats(&self) -> LinkStats {
+        (**self).stats()
+    }
+}
+
+/// The sensor link a configuration names, boxed so the daemon holds one type whichever
+/// protocol it speaks; does not connect yet. Each sensor protocol adds its arm here.
+pub fn open(config: &SensorLinkConfig) -> Result<Box<dyn LineSensor>, SensorError> {
+    Ok(Box::new(TcpLineSensor::new(config.clone())?))
+}
+
 /// One measurement, as the configured [`SensorMode`] asks for it.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Measurement {
