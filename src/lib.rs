@@ -22,7 +22,10 @@
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
-//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
+//!   - [`devices::robot::simple_message`]: ROS-Industrial simple_message to the ABB, Fanuc,
+//!     Motoman and Stäubli server programs (`protocol/simple-message.md`).
+//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo
+//!   ([`mock::simple_message`]: one behaviour per vendor server program).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;

@@ -69,5 +69,44 @@ pub fn check_config(args: &CheckConfigArgs, out: &mut dyn Write) -> Result<(), D
         poses,
         s.state_dir.display()
     );
+    if let crate::devices::robot::LinkConfig::SimpleMessage(link) = &s.links.robot.link {
+        let file = args.file.display().to_string();
+        explain_simple_message(link, &s, out).map_err(|message| {
+            DaemonCliError::Config(config::ConfigError::Invalid {
+                file,
+                line: 0,
+                field: "links.robot".into(),
+                message,
+            })
+        })?;
+    }
+    Ok(())
+}
+
+/// What the controller must run for a simple_message link, and the checks that need the
+/// motion limits (a Fanuc speed register above the cap is refused here, not at start).
+fn explain_simple_message(
+    link: &crate::devices::robot::simple_message::SimpleMessageLink,
+    s: &config::Settings,
+    out: &mut dyn Write,
+) -> Result<(), String> {
+    let limits = crate::devices::robot::MotionLimits {
+        joint_min_deg: s.limits.joint_min_deg.clone(),
+        joint_max_deg: s.limits.joint_max_deg.clone(),
+        max_speed_pct: s.limits.max_speed_pct,
+    };
+    crate::devices::robot::AnyRobot::from_config(&s.links.robot, limits)
+        .map_err(|e| e.to_string())?;
+    let sm = link.validate().map_err(|e| e.to_string())?;
+    let _ = writeln!(
+        out,
+        "robot link: simple-message profile {} (motion {}, state {}, {:?}-endian, {}-byte reals)\ncontroller must run: {}",
+        sm.profile.name(),
+        sm.motion_address,
+        sm.state_address,
+        sm.format.byte_order,
+        u8::from(sm.format.real_bytes),
+        sm.profile.controller_requirements()
+    );
     Ok(())
 }

@@ -13,7 +13,7 @@ use crate::daemon::operator::protocol::StreamLine;
 use crate::daemon::operator::{OperatorClient, OperatorConfig};
 use crate::daemon::service;
 use crate::devices::robot::LinkConfig;
-use crate::mock::cell::{MockCell, MockCellConfig};
+use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -37,6 +37,9 @@ pub struct DemoArgs {
     /// Print the final result as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The controller program the simulated robot behaves as; the daemon speaks its protocol.
+    #[arg(long, value_enum, default_value_t = RobotProtocol::Line)]
+    pub robot_protocol: RobotProtocol,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +68,10 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let mut cell_config = MockCellConfig::default();
     cell_config.sim.seed = args.seed;
     cell_config.max_joint_speed_deg_s = args.joint_speed_deg_s;
+    cell_config.robot_protocol = args.robot_protocol;
+    // Faster than the real servers' ~10 Hz, so that settling on consecutive STATUS messages
+    // does not dominate the demo's time.
+    cell_config.state_period_ms = 20;
     // On its own thread, like the devices it stands for.
     let cell = MockCell::start_on_own_thread(&cell_config)
         .await
@@ -73,8 +80,11 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let temp = tempdir()?;
     let state_dir = args.state_dir.clone().unwrap_or_else(|| temp.clone());
     let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(err)?;
-    raw.links.robot.link = LinkConfig::Tcp {
-        address: cell.robot_addr().to_string(),
+    raw.links.robot.link = match cell.simple_message_link() {
+        Some(link) => LinkConfig::SimpleMessage(link),
+        None => LinkConfig::Tcp {
+            address: cell.robot_addr().to_string(),
+        },
     };
     raw.links.sensor.address = cell.sensor_addr().to_string();
     raw.state.directory = state_dir.clone();

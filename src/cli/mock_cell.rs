@@ -3,7 +3,7 @@
 
 use super::{EXIT_CONFIG, EXIT_FAILURE};
 use crate::core::jig::StringId;
-use crate::mock::cell::{MockCell, MockCellConfig};
+use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
 use std::io::Write;
 use std::path::PathBuf;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
@@ -20,6 +20,9 @@ pub struct MockCellArgs {
     /// Address of the control port.
     #[arg(long, default_value = "127.0.0.1:0")]
     pub control: String,
+    /// Also serve this controller program's protocol (the line protocol is always served).
+    #[arg(long, value_enum)]
+    pub robot_protocol: Option<RobotProtocol>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -52,6 +55,9 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         None => MockCellConfig::default(),
     };
     config.serve_pty |= args.pty;
+    if let Some(protocol) = args.robot_protocol {
+        config.robot_protocol = protocol;
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -62,12 +68,16 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         let control = tokio::net::TcpListener::bind(&args.control)
             .await
             .map_err(|e| start(&e))?;
-        let endpoints = serde_json::json!({
+        let mut endpoints = serde_json::json!({
             "robot": cell.robot_addr().to_string(),
             "robot_pty": cell.robot_pty_path(),
             "sensor": cell.sensor_addr().to_string(),
             "control": control.local_addr().map_err(|e| start(&e))?.to_string(),
         });
+        if let Some((motion, state)) = cell.robot_simple_message_addrs() {
+            endpoints["robot_motion"] = motion.to_string().into();
+            endpoints["robot_state"] = state.to_string().into();
+        }
         let _ = writeln!(out, "{endpoints}");
         let _ = out.flush();
         let cell = std::sync::Arc::new(cell);

@@ -7,7 +7,9 @@
 
 use super::robot::{MockPtyServer, MockRobot, MockRobotConfig, MockTcpServer};
 use super::sensor::{CrossingSource, MockSensor, MockSensorConfig, MockSensorError};
+use super::simple_message::{MockSimpleMessageConfig, MockSimpleMessageServer};
 use crate::core::sim::{SimCell, SimConfig, SimError, TruthFile};
+use crate::devices::robot::simple_message::{Profile, SimpleMessageLink};
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -26,6 +28,41 @@ pub struct MockCellConfig {
     /// Also serve the robot protocol on a pseudo-terminal.
     pub serve_pty: bool,
     pub sensor: MockSensorConfig,
+    /// The robot protocol served besides the line protocol (which is always served).
+    pub robot_protocol: RobotProtocol,
+    /// simple_message profiles: time between state messages, ms (the real servers: ~100).
+    pub state_period_ms: u64,
+}
+
+/// Which controller program the mock robot behaves as. A clap value too, so the CLI's
+/// `--robot-protocol` lists exactly these; a new robot protocol adds a variant here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotProtocol {
+    /// `protocol/robot.md` (the calibration cell's own program).
+    #[default]
+    Line,
+    /// ROS-Industrial simple_message, abb_driver RAPID.
+    Abb,
+    /// ROS-Industrial simple_message, fanuc_driver KAREL.
+    Fanuc,
+    /// ROS-Industrial simple_message, MotoROS1.
+    Motoman,
+    /// ROS-Industrial simple_message, staubli_val3_driver.
+    Staubli,
+}
+
+impl RobotProtocol {
+    /// The simple_message profile, for the protocols that are one.
+    pub fn simple_message_profile(self) -> Option<Profile> {
+        match self {
+            RobotProtocol::Line => None,
+            RobotProtocol::Abb => Some(Profile::Abb),
+            RobotProtocol::Fanuc => Some(Profile::Fanuc),
+            RobotProtocol::Motoman => Some(Profile::Motoman),
+            RobotProtocol::Staubli => Some(Profile::Staubli),
+        }
+    }
 }
 
 impl Default for MockCellConfig {
@@ -36,6 +73,8 @@ impl Default for MockCellConfig {
             settle_error_deg: 0.002,
             serve_pty: false,
             sensor: MockSensorConfig::default(),
+            robot_protocol: RobotProtocol::Line,
+            state_period_ms: 100,
         }
     }
 }
@@ -59,6 +98,9 @@ pub struct MockCell {
     pub sensor: MockSensor,
     robot_tcp: MockTcpServer,
     robot_pty: Option<MockPtyServer>,
+    robot_simple_message: Option<MockSimpleMessageServer>,
+    /// What the simple_message server was built with (for the client's link config).
+    simple_message_setup: Option<(Profile, f64, f64)>,
     placement: Arc<AtomicUsize>,
     /// Set by [`MockCell::start_on_own_thread`]; last, so that the endpoints stop before
     /// their runtime does.
@@ -131,12 +173,36 @@ impl MockCell {
         } else {
             None
         };
+        let robot_simple_message = match config.robot_protocol.simple_message_profile() {
+            Some(profile) => {
+                if !(1..=10_000).contains(&config.state_period_ms) {
+                    return Err(MockCellError::Config(
+                        "state_period_ms must be 1..=10000".into(),
+                    ));
+                }
+                let sm = MockSimpleMessageConfig {
+                    state_period: std::time::Duration::from_millis(config.state_period_ms),
+                    ..MockSimpleMessageConfig::new(profile)
+                };
+                Some(MockSimpleMessageServer::start(robot.clone(), sm.clone()).await?)
+            }
+            None => None,
+        };
+        let simple_message_setup = config.robot_protocol.simple_message_profile().map(|p| {
+            (
+                p,
+                config.max_joint_speed_deg_s,
+                MockSimpleMessageConfig::new(p).fanuc_register_speed_pct,
+            )
+        });
         Ok(MockCell {
             world,
             robot,
             sensor,
             robot_tcp,
             robot_pty,
+            robot_simple_message,
+            simple_message_setup,
             placement,
             own_thread: None,
         })
@@ -183,6 +249,30 @@ impl MockCell {
 
     pub fn robot_addr(&self) -> SocketAddr {
         self.robot_tcp.addr()
+    }
+
+    /// The simple_message (motion, state) sockets, when a simple_message profile is served.
+    pub fn robot_simple_message_addrs(&self) -> Option<(SocketAddr, SocketAddr)> {
+        self.robot_simple_message
+            .as_ref()
+            .map(|s| (s.motion_addr(), s.state_addr()))
+    }
+
+    /// The `kind = "simple-message"` link a client needs to reach this cell's server, with
+    /// what the profile requires (joint speed for abb/motoman, R[1] for fanuc).
+    pub fn simple_message_link(&self) -> Option<SimpleMessageLink> {
+        let (motion, state) = self.robot_simple_message_addrs()?;
+        let (profile, joint_speed, register) = self.simple_message_setup?;
+        let mut link = SimpleMessageLink::new(profile, motion.ip().to_string());
+        link.motion_port = Some(motion.port());
+        link.state_port = Some(state.port());
+        if profile.needs_joint_speed() {
+            link.max_joint_speed_deg_s = Some(joint_speed);
+        }
+        if profile == Profile::Fanuc {
+            link.speed_register_pct = Some(register);
+        }
+        Some(link)
     }
 
     /// The pseudo-terminal a serial client opens, when served.

@@ -41,6 +41,8 @@ pub const QUICK_POSES: usize = 3;
 pub enum RobotLink {
     Tcp,
     Pty,
+    /// The cell's simple_message server (`start_cell_speaking`).
+    SimpleMessage,
 }
 
 /// A mock cell whose controller moves at `joint_speed_deg_s` at 100 % (the daemon moves at
@@ -49,6 +51,21 @@ pub async fn start_cell(joint_speed_deg_s: f64, pty: bool) -> MockCell {
     let config = MockCellConfig {
         max_joint_speed_deg_s: joint_speed_deg_s,
         serve_pty: pty,
+        ..MockCellConfig::default()
+    };
+    MockCell::start(&config).await.expect("mock cell starts")
+}
+
+/// A mock cell that also serves `protocol` (a simple_message profile), its state stream
+/// at 100 Hz so that settling on consecutive STATUS messages stays quick.
+pub async fn start_cell_speaking(
+    joint_speed_deg_s: f64,
+    protocol: scpcal::mock::cell::RobotProtocol,
+) -> MockCell {
+    let config = MockCellConfig {
+        max_joint_speed_deg_s: joint_speed_deg_s,
+        robot_protocol: protocol,
+        state_period_ms: 10,
         ..MockCellConfig::default()
     };
     MockCell::start(&config).await.expect("mock cell starts")
@@ -70,6 +87,10 @@ pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
             stop_bits: Default::default(),
             flow_control: Default::default(),
         },
+        RobotLink::SimpleMessage => LinkConfig::SimpleMessage(
+            cell.simple_message_link()
+                .expect("the cell serves simple_message"),
+        ),
     };
     let robot = &mut raw.links.robot;
     robot.request_timeout_ms = 200;

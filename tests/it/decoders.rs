@@ -107,6 +107,31 @@ pub mod examples {
         blocks.into_iter().map(String::into_bytes).collect()
     }
 
+    /// The hex examples of `protocol/simple-message.md`, each behind the format byte the
+    /// check reads first, and all little-endian ones as one stream.
+    pub fn simple_message() -> Vec<Vec<u8>> {
+        let doc = read_doc("protocol/simple-message.md");
+        let mut out = Vec::new();
+        let mut stream = vec![0u8];
+        for block in fenced(&doc, "hex") {
+            let mut lines = block.lines();
+            let title = lines.next().unwrap_or_default();
+            let big = title.ends_with(": big");
+            let hex: String = lines.flat_map(|l| l.split_whitespace()).collect();
+            let bytes: Vec<u8> = (0..hex.len() / 2)
+                .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).expect("hex"))
+                .collect();
+            if !big {
+                stream.extend_from_slice(&bytes);
+            }
+            let mut e = vec![u8::from(big)];
+            e.extend(bytes);
+            out.push(e);
+        }
+        out.push(stream);
+        out
+    }
+
     pub fn config() -> Vec<Vec<u8>> {
         vec![read_doc("config/scpcal.toml").into_bytes()]
     }
@@ -287,6 +312,10 @@ fn the_documented_examples_pass_the_checks() {
     for e in examples::config() {
         checks::config(&e);
     }
+    assert!(examples::simple_message().len() >= 16);
+    for e in examples::simple_message() {
+        checks::simple_message(&e);
+    }
     // And they are accepted, so the mutations start from valid input.
     for e in examples::dataset() {
         scpcal::format::dataset::Dataset::from_json_bytes(&e).expect("dataset example");
@@ -319,7 +348,8 @@ fn corpus(dir: &str, target: &str) -> Vec<(PathBuf, Vec<u8>)> {
 #[test]
 fn the_fuzz_seeds_and_saved_crashes_pass_the_checks() {
     type Check = fn(&[u8]);
-    let targets: [(&str, Check); 5] = [
+    let targets: [(&str, Check); 6] = [
+        ("simple_message", checks::simple_message),
         ("robot_codec", checks::robot_codec),
         ("sensor_codec", checks::sensor_codec),
         ("operator_request", checks::operator_request),
@@ -564,6 +594,16 @@ proptest! {
     #[test]
     fn robot_codec_arbitrary_bytes(data in bytes(2048)) {
         checks::robot_codec(&data);
+    }
+
+    #[test]
+    fn simple_message_arbitrary_bytes(data in bytes(2048)) {
+        checks::simple_message(&data);
+    }
+
+    #[test]
+    fn simple_message_mutated_examples(data in mutated(examples::simple_message())) {
+        checks::simple_message(&data);
     }
 
     #[test]

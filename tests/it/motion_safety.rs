@@ -159,6 +159,100 @@ fn run_plan(limits: MotionLimits, plan: Vec<MoveTarget>) -> Result<(), TestCaseE
     })
 }
 
+/// The same property through a simple_message profile: the Stäubli client (speed as a
+/// velocity fraction, joints as f32 radians) against its mock over real sockets.
+fn run_plan_simple_message(
+    limits: MotionLimits,
+    plan: Vec<MoveTarget>,
+) -> Result<(), TestCaseError> {
+    use scpcal::devices::robot::simple_message::{Profile, SimpleMessageClient, SimpleMessageLink};
+    use scpcal::mock::simple_message::{MockSimpleMessageConfig, MockSimpleMessageServer};
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    runtime.block_on(async move {
+        let n = limits.axis_count();
+        let robot = MockRobot::new(MockRobotConfig {
+            initial_joints_deg: vec![0.0; n],
+            joint_min_deg: vec![-1e6; n],
+            joint_max_deg: vec![1e6; n],
+            max_joint_speed_deg_s: 1e9,
+            ..MockRobotConfig::default()
+        });
+        let server = MockSimpleMessageServer::start(
+            robot.clone(),
+            MockSimpleMessageConfig {
+                state_period: Duration::from_millis(1),
+                ..MockSimpleMessageConfig::new(Profile::Staubli)
+            },
+        )
+        .await
+        .unwrap();
+        let mut link = SimpleMessageLink::new(Profile::Staubli, "127.0.0.1");
+        link.motion_port = Some(server.motion_addr().port());
+        link.state_port = Some(server.state_addr().port());
+        let mut client =
+            SimpleMessageClient::new(&link, client_settings(), limits.clone()).unwrap();
+        let mut allowed = 0u64;
+        for target in &plan {
+            let inside = limits.check(target).is_ok();
+            let before = robot.counters().moves_received;
+            let sent = client.move_to(target).await;
+            if sent.is_err() {
+                prop_assert_eq!(robot.counters().moves_received, before, "{:?}", sent);
+            } else {
+                // Let the (instant) move reach the mechanism and be reported finished: a
+                // target equal to where the robot is settles before the point has run.
+                for _ in 0..2000 {
+                    if robot.counters().moves_received > before {
+                        break;
+                    }
+                    tokio::time::sleep(Duration::from_millis(1)).await;
+                }
+                let settled = client.wait_settled(&target.joints_deg).await;
+                prop_assert!(settled.is_ok(), "{:?}", settled);
+            }
+            prop_assert!(
+                inside || sent.is_err(),
+                "outside the limits but sent: {:?}",
+                target
+            );
+            allowed += u64::from(sent.is_ok());
+        }
+        for m in robot.received_moves() {
+            prop_assert!(
+                m.speed_pct > 0.0 && m.speed_pct <= limits.max_speed_pct,
+                "speed {} on the wire, cap {}",
+                m.speed_pct,
+                limits.max_speed_pct
+            );
+            for (j, v) in m.joints_deg.iter().enumerate() {
+                prop_assert!(
+                    *v >= limits.joint_min_deg[j] && *v <= limits.joint_max_deg[j],
+                    "joint {} = {} on the wire, limits [{}, {}]",
+                    j + 1,
+                    v,
+                    limits.joint_min_deg[j],
+                    limits.joint_max_deg[j]
+                );
+            }
+        }
+        prop_assert_eq!(robot.counters().moves_received, allowed);
+        Ok(())
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+    #[test]
+    fn no_move_outside_the_limits_or_above_the_cap_reaches_a_simple_message_wire(
+        (limits, plan) in limits_and_plan()
+    ) {
+        run_plan_simple_message(limits, plan)?;
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
     #[test]

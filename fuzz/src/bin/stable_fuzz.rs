@@ -18,7 +18,8 @@ mod checks;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-const TARGETS: [(&str, fn(&[u8])); 5] = [
+const TARGETS: [(&str, fn(&[u8])); 6] = [
+    ("simple_message", checks::simple_message),
     ("robot_codec", checks::robot_codec),
     ("sensor_codec", checks::sensor_codec),
     ("operator_request", checks::operator_request),

@@ -5,6 +5,8 @@
 //! variant here, one arm in [`AnyRobot::from_config`], and nothing else in the layers above.
 
 use super::client::SetupError;
+use super::config::LinkConfig;
+use super::simple_message::SimpleMessageClient;
 use super::transport::LinkConnector;
 use super::{
     ControllerState, Identity, MotionLimits, MoveTarget, RobotClient, RobotController, RobotError,
@@ -15,18 +17,26 @@ use super::{
 pub enum AnyRobot {
     /// `protocol/robot.md` over TCP or a serial line (`kind = "tcp"` or `"serial"`).
     Line(RobotClient<LinkConnector>),
+    /// ROS-Industrial simple_message (`kind = "simple-message"`).
+    SimpleMessage(Box<SimpleMessageClient>),
 }
 
 impl AnyRobot {
     /// The client for the link the configuration names; does not connect yet.
     pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
-        Ok(AnyRobot::Line(RobotClient::from_config(config, limits)?))
+        Ok(match &config.link {
+            LinkConfig::SimpleMessage(_) => {
+                AnyRobot::SimpleMessage(Box::new(SimpleMessageClient::from_config(config, limits)?))
+            }
+            _ => AnyRobot::Line(RobotClient::from_config(config, limits)?),
+        })
     }
 
     /// The protocol's name, as `kind` spells it in the configuration.
     pub fn protocol(&self) -> &'static str {
         match self {
             AnyRobot::Line(_) => "line",
+            AnyRobot::SimpleMessage(_) => "simple-message",
         }
     }
 }
@@ -36,6 +46,7 @@ macro_rules! dispatch {
     ($self:ident, $robot:ident => $call:expr) => {
         match $self {
             AnyRobot::Line($robot) => $call,
+            AnyRobot::SimpleMessage($robot) => $call,
         }
     };
 }

@@ -63,6 +63,9 @@ pub enum LinkConfig {
         #[serde(default)]
         flow_control: FlowControl,
     },
+    /// A ROS-Industrial simple_message server program (`protocol/simple-message.md`).
+    #[serde(rename = "simple-message")]
+    SimpleMessage(super::simple_message::SimpleMessageLink),
 }
 
 /// Data bits per character (5 to 8).
@@ -375,6 +378,9 @@ impl RobotLinkConfig {
                         format!("{baud} is outside 50..=4000000"),
                     ));
                 }
+            }
+            LinkConfig::SimpleMessage(link) => {
+                link.validate()?;
             }
         }
         self.timing()

@@ -78,6 +78,11 @@ pub enum NotReady {
     EStop,
     Fault(u32),
     InMotion,
+    /// The controller says it cannot take motion now (simple_message STATUS
+    /// `motion_possible` off, or MotoROS CHECK_MOTION_READY false), with its reason code.
+    MotionNotPossible(i32),
+    /// The controller is not in AUTO (a profile that moves only in AUTO, e.g. MotoROS PLAY).
+    NotAuto,
 }
 
 impl NotReady {
@@ -107,6 +112,16 @@ impl fmt::Display for NotReady {
             NotReady::EStop => f.write_str("emergency stop is active"),
             NotReady::Fault(code) => write!(f, "controller fault {code}"),
             NotReady::InMotion => f.write_str("a move is still in progress"),
+            NotReady::MotionNotPossible(0) => {
+                f.write_str("the controller reports motion not possible")
+            }
+            NotReady::MotionNotPossible(code) => {
+                write!(
+                    f,
+                    "the controller reports motion not possible (code {code})"
+                )
+            }
+            NotReady::NotAuto => f.write_str("the controller is not in AUTO mode"),
         }
     }
 }

@@ -20,6 +20,8 @@
 //! - [`client`]: timeouts, retries of safe requests, reconnection, move completion.
 //! - [`error`]: the error type, [`error::RobotError`].
 //! - [`any`]: [`AnyRobot`], the link a configuration names, dispatching to its protocol.
+//! - [`simple_message`]: ROS-Industrial simple_message (ABB, Fanuc, Motoman, Stäubli server
+//!   programs), `protocol/simple-message.md`.
 
 pub mod any;
 pub mod client;
@@ -29,6 +31,7 @@ pub mod crc;
 pub mod error;
 pub mod limits;
 pub mod message;
+pub mod simple_message;
 pub mod transport;
 
 pub use any::AnyRobot;

@@ -279,3 +279,67 @@ pub fn config(data: &[u8]) {
         }
     }
 }
+
+/// `protocol/simple-message.md`: the length-prefixed framing and every message body. The
+/// first byte picks the wire format (bit 0 big-endian, bit 1 eight-byte reals) and the read
+/// size (bits 2-7, plus one: 1..=64 bytes per read). A framing error ends the stream (there is no way to resync);
+/// until then every frame is within the cap and every decoded message re-encodes stably.
+pub fn simple_message(data: &[u8]) {
+    use scpcal::devices::robot::simple_message::frame::{
+        ByteOrder, FrameCodec, RealBytes, WireFormat,
+    };
+    use scpcal::devices::robot::simple_message::message::Message;
+    let (selector, rest) = match data.split_first() {
+        Some((&b, rest)) => (b, rest),
+        None => (0, data),
+    };
+    let format = WireFormat {
+        byte_order: if selector & 1 == 0 {
+            ByteOrder::Little
+        } else {
+            ByteOrder::Big
+        },
+        real_bytes: if selector & 2 == 0 {
+            RealBytes::Four
+        } else {
+            RealBytes::Eight
+        },
+    };
+    let size = usize::from(selector >> 2) + 1;
+    let pieces = rest.chunks(size);
+    let mut codec = FrameCodec::new(format);
+    let mut buf = BytesMut::new();
+    for piece in pieces {
+        buf.extend_from_slice(piece);
+        loop {
+            match codec.decode(&mut buf) {
+                Ok(Some(frame)) => {
+                    assert!(
+                        12 + frame.body.len() <= format.max_length(),
+                        "frame over the cap"
+                    );
+                    match Message::decode(&frame, format) {
+                        Ok(message) => {
+                            let once = message.encode(format);
+                            let again = Message::decode(&once, format)
+                                .expect("an encoded message decodes")
+                                .encode(format);
+                            assert_eq!(once, again, "re-encoding is stable");
+                        }
+                        Err(e) => assert_error_text(&e, "simple_message body"),
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    assert_error_text(&e, "simple_message framing");
+                    return;
+                }
+            }
+        }
+        assert!(
+            buf.len() <= format.max_length() + 4 + size,
+            "simple_message buffer grew to {}",
+            buf.len()
+        );
+    }
+}
