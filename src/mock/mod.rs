@@ -4,3 +4,4 @@
 pub mod cell;
 pub mod robot;
 pub mod sensor;
+pub mod ur;

@@ -94,7 +94,7 @@ impl MockRobot {
         self.drop_links.send_modify(|generation| *generation += 1);
     }
 
-    fn drop_signal(&self) -> watch::Receiver<u64> {
+    pub(crate) fn drop_signal(&self) -> watch::Receiver<u64> {
         self.drop_links.subscribe()
     }
 }

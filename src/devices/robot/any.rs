@@ -6,6 +6,7 @@
 
 use super::client::SetupError;
 use super::transport::LinkConnector;
+use super::ur::UrClient;
 use super::{
     ControllerState, Identity, MotionLimits, MoveTarget, RobotClient, RobotController, RobotError,
     RobotLinkConfig, SettleReport,
@@ -15,18 +16,24 @@ use super::{
 pub enum AnyRobot {
     /// `protocol/robot.md` over TCP or a serial line (`kind = "tcp"` or `"serial"`).
     Line(RobotClient<LinkConnector>),
+    /// A Universal Robots controller: URScript moves, RTDE state (`kind = "ur"`).
+    Ur(UrClient),
 }
 
 impl AnyRobot {
     /// The client for the link the configuration names; does not connect yet.
     pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
-        Ok(AnyRobot::Line(RobotClient::from_config(config, limits)?))
+        match &config.link {
+            super::LinkConfig::Ur(_) => Ok(AnyRobot::Ur(UrClient::from_config(config, limits)?)),
+            _ => Ok(AnyRobot::Line(RobotClient::from_config(config, limits)?)),
+        }
     }
 
     /// The protocol's name, as `kind` spells it in the configuration.
     pub fn protocol(&self) -> &'static str {
         match self {
             AnyRobot::Line(_) => "line",
+            AnyRobot::Ur(_) => "ur",
         }
     }
 }
@@ -36,6 +43,7 @@ macro_rules! dispatch {
     ($self:ident, $robot:ident => $call:expr) => {
         match $self {
             AnyRobot::Line($robot) => $call,
+            AnyRobot::Ur($robot) => $call,
         }
     };
 }

@@ -105,7 +105,7 @@ impl RobotClient<LinkConnector> {
     pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
         let settings = config.validate()?;
         Ok(RobotClient::new(
-            LinkConnector::from(&config.link),
+            LinkConnector::try_from(&config.link)?,
             settings,
             limits,
         )?)

@@ -63,6 +63,41 @@ pub enum LinkConfig {
         #[serde(default)]
         flow_control: FlowControl,
     },
+    /// A Universal Robots controller: URScript on the secondary interface, state over RTDE
+    /// (`protocol/ur.md`); nothing installed on the robot.
+    #[serde(rename = "ur")]
+    Ur(UrLinkConfig),
+}
+
+/// `link = { kind = "ur", host = "...", ... }`: where the controller is and what the arm can do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UrLinkConfig {
+    /// The controller's address (name or IP), without a port.
+    pub host: String,
+    /// RTDE, the state stream (UR: 30004).
+    #[serde(default = "defaults::ur_rtde_port")]
+    pub rtde_port: u16,
+    /// The secondary interface, where URScript programs are sent (UR: 30002).
+    #[serde(default = "defaults::ur_script_port")]
+    pub script_port: u16,
+    /// RTDE output rate, Hz: at most 125 on CB3 (controller major version 3), 500 on e-Series.
+    #[serde(default = "defaults::ur_frequency_hz")]
+    pub frequency_hz: f64,
+    /// The arm's joint speed at 100 %, deg/s (the robot's maximum as the integrator states it;
+    /// UR e-Series data sheets give 180 deg/s for the large joints).
+    #[serde(default = "defaults::ur_max_joint_speed_deg_s")]
+    pub max_joint_speed_deg_s: f64,
+    /// The joint acceleration at 100 %, deg/s^2 (URScript's `movej` default is 1.4 rad/s^2).
+    #[serde(default = "defaults::ur_max_joint_accel_deg_s2")]
+    pub max_joint_accel_deg_s2: f64,
+    /// A sent program counts as accepted when RTDE shows it running within this long; else the
+    /// move is reported unconfirmed (the secondary interface acknowledges nothing).
+    #[serde(default = "defaults::ur_accept_timeout_ms")]
+    pub accept_timeout_ms: u64,
+    /// Every joint slower than this counts as standing still, deg/s.
+    #[serde(default = "defaults::ur_standstill_deg_s")]
+    pub standstill_deg_s: f64,
 }
 
 /// Data bits per character (5 to 8).
@@ -185,6 +220,27 @@ mod defaults {
     }
     pub fn read_retries() -> u32 {
         2
+    }
+    pub fn ur_rtde_port() -> u16 {
+        30004
+    }
+    pub fn ur_script_port() -> u16 {
+        30002
+    }
+    pub fn ur_frequency_hz() -> f64 {
+        125.0
+    }
+    pub fn ur_max_joint_speed_deg_s() -> f64 {
+        180.0
+    }
+    pub fn ur_max_joint_accel_deg_s2() -> f64 {
+        80.0
+    }
+    pub fn ur_accept_timeout_ms() -> u64 {
+        1_000
+    }
+    pub fn ur_standstill_deg_s() -> f64 {
+        0.05
     }
 }
 
@@ -376,6 +432,7 @@ impl RobotLinkConfig {
                     ));
                 }
             }
+            LinkConfig::Ur(ur) => ur.validate()?,
         }
         self.timing()
     }
@@ -406,6 +463,75 @@ impl RobotLinkConfig {
                 deadline: millis("settle.deadline_ms", s.deadline_ms)?,
             },
         })
+    }
+}
+
+/// Highest RTDE output rate any controller serves (e-Series; CB3 stops at 125 Hz).
+pub const UR_MAX_FREQUENCY_HZ: f64 = 500.0;
+
+impl UrLinkConfig {
+    /// A link to `host` on the standard ports with every default.
+    pub fn new(host: impl Into<String>) -> Self {
+        UrLinkConfig {
+            host: host.into(),
+            rtde_port: defaults::ur_rtde_port(),
+            script_port: defaults::ur_script_port(),
+            frequency_hz: defaults::ur_frequency_hz(),
+            max_joint_speed_deg_s: defaults::ur_max_joint_speed_deg_s(),
+            max_joint_accel_deg_s2: defaults::ur_max_joint_accel_deg_s2(),
+            accept_timeout_ms: defaults::ur_accept_timeout_ms(),
+            standstill_deg_s: defaults::ur_standstill_deg_s(),
+        }
+    }
+
+    /// Checks every field; the error names the first one that is wrong.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.host.trim().is_empty() || self.host.contains(char::is_whitespace) {
+            return Err(invalid("link.host", "must name the controller (no port)"));
+        }
+        if self.rtde_port == 0 {
+            return Err(invalid("link.rtde_port", "must be 1..=65535"));
+        }
+        if self.script_port == 0 {
+            return Err(invalid("link.script_port", "must be 1..=65535"));
+        }
+        if !(self.frequency_hz >= 1.0 && self.frequency_hz <= UR_MAX_FREQUENCY_HZ) {
+            return Err(invalid(
+                "link.frequency_hz",
+                format!(
+                    "{} is outside [1, {UR_MAX_FREQUENCY_HZ}] Hz",
+                    self.frequency_hz
+                ),
+            ));
+        }
+        // Generous caps: real arms stay far below them, the simulated cell may go faster.
+        if !(self.max_joint_speed_deg_s > 0.0 && self.max_joint_speed_deg_s <= 10_000.0) {
+            return Err(invalid(
+                "link.max_joint_speed_deg_s",
+                "must be in (0, 10000] deg/s",
+            ));
+        }
+        if !(self.max_joint_accel_deg_s2 > 0.0 && self.max_joint_accel_deg_s2 <= 100_000.0) {
+            return Err(invalid(
+                "link.max_joint_accel_deg_s2",
+                "must be in (0, 100000] deg/s^2",
+            ));
+        }
+        millis("link.accept_timeout_ms", self.accept_timeout_ms)?;
+        if !(self.standstill_deg_s > 0.0 && self.standstill_deg_s <= 10.0) {
+            return Err(invalid("link.standstill_deg_s", "must be in (0, 10] deg/s"));
+        }
+        Ok(())
+    }
+
+    /// `host:rtde_port`.
+    pub fn rtde_address(&self) -> String {
+        format!("{}:{}", self.host, self.rtde_port)
+    }
+
+    /// `host:script_port`.
+    pub fn script_address(&self) -> String {
+        format!("{}:{}", self.host, self.script_port)
     }
 }
 
@@ -501,6 +627,39 @@ settle = { tolerance_deg = 0.05, consecutive_reads = 2, poll_interval_ms = 5, de
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn a_ur_link_takes_its_defaults_and_names_bad_fields() {
+        let c: RobotLinkConfig =
+            toml::from_str("link = { kind = \"ur\", host = \"10.0.0.5\" }").unwrap();
+        assert_eq!(c.link, LinkConfig::Ur(UrLinkConfig::new("10.0.0.5")));
+        c.validate().unwrap();
+        let again: RobotLinkConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(again, c);
+        let field = |t: &str| match toml::from_str::<RobotLinkConfig>(t).unwrap().validate() {
+            Err(ConfigError::Invalid { field, .. }) => field,
+            Ok(_) => "accepted",
+        };
+        assert_eq!(
+            field("link = { kind = \"ur\", host = \"h\", frequency_hz = 1000 }"),
+            "link.frequency_hz"
+        );
+        assert_eq!(
+            field("link = { kind = \"ur\", host = \"h\", rtde_port = 0 }"),
+            "link.rtde_port"
+        );
+        assert_eq!(field("link = { kind = \"ur\", host = \" \" }"), "link.host");
+        assert_eq!(
+            field("link = { kind = \"ur\", host = \"h\", max_joint_speed_deg_s = nan }"),
+            "link.max_joint_speed_deg_s"
+        );
+        assert!(toml::from_str::<RobotLinkConfig>(
+            "link = { kind = \"ur\", host = \"h\", port = 1 }"
+        )
+        .unwrap_err()
+        .to_string()
+        .contains("port"));
     }
 
     #[test]

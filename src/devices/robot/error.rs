@@ -48,6 +48,10 @@ pub enum RobotError {
         verb: &'static str,
         reply: &'static str,
     },
+    /// The controller answered in a way this link cannot work with (a refused handshake step,
+    /// an unknown state variable, a malformed package); nothing was moved.
+    #[error("controller {step}: {detail}")]
+    Handshake { step: &'static str, detail: String },
     #[error("controller speaks protocol version {got}, this host speaks {supported}")]
     ProtocolVersion { got: u32, supported: u32 },
     #[error("controller reports {controller} axes, the motion limits describe {limits}")]

@@ -20,6 +20,8 @@
 //! - [`client`]: timeouts, retries of safe requests, reconnection, move completion.
 //! - [`error`]: the error type, [`error::RobotError`].
 //! - [`any`]: [`AnyRobot`], the link a configuration names, dispatching to its protocol.
+//! - [`ur`]: Universal Robots: URScript moves on the secondary interface, state over RTDE
+//!   (`protocol/ur.md`).
 
 pub mod any;
 pub mod client;
@@ -30,10 +32,11 @@ pub mod error;
 pub mod limits;
 pub mod message;
 pub mod transport;
+pub mod ur;
 
 pub use any::AnyRobot;
 pub use client::{LinkStats, RobotClient, SettleReport};
-pub use config::{Backoff, ClientSettings, LinkConfig, RobotLinkConfig};
+pub use config::{Backoff, ClientSettings, LinkConfig, RobotLinkConfig, UrLinkConfig};
 pub use error::{NotReady, RobotError, StopOutcome};
 pub use limits::{LimitError, MotionLimits, MoveTarget};
 pub use message::{ControllerMode, ControllerState, Identity};

@@ -4,7 +4,7 @@
 //! The client holds a [`Connector`], not a stream, because it must be able to reopen the link
 //! on its own after a disconnect.
 
-use super::config::{DataBits, FlowControl, LinkConfig, Parity, StopBits};
+use super::config::{ConfigError, DataBits, FlowControl, LinkConfig, Parity, StopBits};
 use std::future::Future;
 use std::io;
 use std::pin::Pin;
@@ -118,9 +118,12 @@ pub enum LinkConnector {
     Serial(SerialConnector),
 }
 
-impl From<&LinkConfig> for LinkConnector {
-    fn from(config: &LinkConfig) -> Self {
-        match config {
+impl TryFrom<&LinkConfig> for LinkConnector {
+    type Error = ConfigError;
+
+    /// The line protocol's connectors; other link kinds speak other protocols and are refused.
+    fn try_from(config: &LinkConfig) -> Result<Self, ConfigError> {
+        Ok(match config {
             LinkConfig::Tcp { address } => LinkConnector::Tcp(TcpConnector {
                 address: address.clone(),
             }),
@@ -139,7 +142,13 @@ impl From<&LinkConfig> for LinkConnector {
                 stop_bits: *stop_bits,
                 flow_control: *flow_control,
             }),
-        }
+            LinkConfig::Ur(_) => {
+                return Err(ConfigError::Invalid {
+                    field: "link.kind",
+                    reason: "\"ur\" is not a line-protocol link (tcp or serial)".into(),
+                })
+            }
+        })
     }
 }
 
