@@ -5,3 +5,4 @@ pub mod cell;
 pub mod robot;
 pub mod sensor;
 pub mod simple_message;
+pub mod ur;

@@ -8,6 +8,7 @@ use super::client::SetupError;
 use super::config::LinkConfig;
 use super::simple_message::SimpleMessageClient;
 use super::transport::LinkConnector;
+use super::ur::UrClient;
 use super::{
     ControllerState, Identity, MotionLimits, MoveTarget, RobotClient, RobotController, RobotError,
     RobotLinkConfig, SettleReport,
@@ -19,6 +20,8 @@ pub enum AnyRobot {
     Line(RobotClient<LinkConnector>),
     /// ROS-Industrial simple_message (`kind = "simple-message"`).
     SimpleMessage(Box<SimpleMessageClient>),
+    /// A Universal Robots controller: URScript moves, RTDE state (`kind = "ur"`).
+    Ur(UrClient),
 }
 
 impl AnyRobot {
@@ -28,7 +31,10 @@ impl AnyRobot {
             LinkConfig::SimpleMessage(_) => {
                 AnyRobot::SimpleMessage(Box::new(SimpleMessageClient::from_config(config, limits)?))
             }
-            _ => AnyRobot::Line(RobotClient::from_config(config, limits)?),
+            LinkConfig::Ur(_) => AnyRobot::Ur(UrClient::from_config(config, limits)?),
+            LinkConfig::Tcp { .. } | LinkConfig::Serial { .. } => {
+                AnyRobot::Line(RobotClient::from_config(config, limits)?)
+            }
         })
     }
 
@@ -37,6 +43,7 @@ impl AnyRobot {
         match self {
             AnyRobot::Line(_) => "line",
             AnyRobot::SimpleMessage(_) => "simple-message",
+            AnyRobot::Ur(_) => "ur",
         }
     }
 }
@@ -47,6 +54,7 @@ macro_rules! dispatch {
         match $self {
             AnyRobot::Line($robot) => $call,
             AnyRobot::SimpleMessage($robot) => $call,
+            AnyRobot::Ur($robot) => $call,
         }
     };
 }

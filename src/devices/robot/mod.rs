@@ -22,6 +22,8 @@
 //! - [`any`]: [`AnyRobot`], the link a configuration names, dispatching to its protocol.
 //! - [`simple_message`]: ROS-Industrial simple_message (ABB, Fanuc, Motoman, Stäubli server
 //!   programs), `protocol/simple-message.md`.
+//! - [`ur`]: Universal Robots: URScript moves on the secondary interface, state over RTDE
+//!   (`protocol/ur.md`).
 
 pub mod any;
 pub mod client;
@@ -33,10 +35,11 @@ pub mod limits;
 pub mod message;
 pub mod simple_message;
 pub mod transport;
+pub mod ur;
 
 pub use any::AnyRobot;
 pub use client::{LinkStats, RobotClient, SettleReport};
-pub use config::{Backoff, ClientSettings, LinkConfig, RobotLinkConfig};
+pub use config::{Backoff, ClientSettings, LinkConfig, RobotLinkConfig, UrLinkConfig};
 pub use error::{NotReady, RobotError, StopOutcome};
 pub use limits::{LimitError, MotionLimits, MoveTarget};
 pub use message::{ControllerMode, ControllerState, Identity};

@@ -148,6 +148,12 @@ impl TryFrom<&LinkConfig> for LinkConnector {
                     "\"simple-message\" is not a transport of the line protocol (protocol/robot.md)"
                         .into(),
             }),
+            LinkConfig::Ur(_) => {
+                return Err(ConfigError::Invalid {
+                    field: "link.kind",
+                    reason: "\"ur\" is not a line-protocol link (tcp or serial)".into(),
+                })
+            }
         })
     }
 }
