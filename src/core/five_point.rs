@@ -43,11 +43,12 @@
 //! differently (`θ1 ≠ θ2`, i.e. a tilt about `z_P` as well as about `y_P`) avoid both.
 
 use super::jig::{FivePoints, Jig, StringId};
+use super::lsq::{self, Damping, LsqProblem, LsqSettings, NormalEquations, Stop};
 use super::measurement::CrossingModel;
 use super::pose::{Iso3, SpatialDerivative};
 use nalgebra::{
     Matrix2x6, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
-    Vector6,
+    Vector6, U6,
 };
 
 /// Relative slack below which a distance A-B shorter than the side `a` is taken as rounding and
@@ -795,33 +796,32 @@ struct Refined {
 /// plain Gauss-Newton take huge, useless steps. Far from that the damping falls away and the
 /// iteration is Gauss-Newton, quadratically convergent on exact data.
 fn refine(jig: &Jig, measured: &FivePoints, start: &Iso3) -> Result<Refined, FivePointError> {
-    let problem = FitProblem::new(jig, measured);
-    let not_converged = |iterations| FivePointError::NotConverged { iterations };
-    let mut t = *start;
-    let mut cost = problem.cost(&t);
-    if !cost.is_finite() {
-        return Err(not_converged(0));
+    let mut problem = FitProblem::new(jig, measured);
+    if !problem.cost(start).is_finite() {
+        return Err(FivePointError::NotConverged { iterations: 0 });
     }
-    let mut damping = None;
-    for iteration in 1..=MAX_REFINE_ITERATIONS {
-        let (jtj, jtr) = problem
-            .normal_equations(&t)
-            .ok_or(not_converged(iteration))?;
-        let typical = jtj.trace() / 6.0;
-        let mu = damping.get_or_insert(INITIAL_DAMPING * typical);
-        let Some((next, next_cost, length)) = problem.damped_step(&t, cost, &jtj, &jtr, mu) else {
-            // No damping lowers the cost any more: we are at the minimum to rounding.
-            return Ok(refined(t, cost, true));
-        };
-        let stalled = cost - next_cost <= STALLED_COST_REL * cost;
-        t = next;
-        cost = next_cost;
-        if length < CONVERGED_STEP_MM || stalled {
-            return Ok(refined(t, cost, true));
+    let settings = LsqSettings {
+        damping: Damping::Levenberg,
+        initial_lambda: INITIAL_DAMPING,
+        min_lambda: MIN_DAMPING,
+        max_lambda: f64::INFINITY,
+        max_rejections: MAX_DAMPING_RAISES,
+        max_iterations: MAX_REFINE_ITERATIONS,
+        cost_tolerance: 0.0,
+        relative_cost_tolerance: STALLED_COST_REL,
+        step_tolerance: CONVERGED_STEP_MM,
+    };
+    let out = lsq::minimize(&mut problem, *start, &settings)?;
+    let converged = match out.stop {
+        Stop::Converged | Stop::NoDescent => true,
+        Stop::IterationLimit => false,
+        Stop::Singular => {
+            return Err(FivePointError::NotConverged {
+                iterations: out.attempts,
+            })
         }
-        *mu = (*mu * 0.1).max(MIN_DAMPING * typical);
-    }
-    Ok(refined(t, cost, false))
+    };
+    Ok(refined(out.point, out.normal.cost, converged))
 }
 
 fn refined(t_sensor_jig: Iso3, cost: f64, converged: bool) -> Refined {
@@ -869,51 +869,6 @@ impl<'a> FitProblem<'a> {
             .sum()
     }
 
-    /// `JᵀJ` and `Jᵀr` of the ten residuals, from the measurement model's derivatives with the
-    /// sensor as base frame. `None` when a string runs parallel to the sheet.
-    fn normal_equations(&self, t: &Iso3) -> Option<(Matrix6<f64>, Vector6<f64>)> {
-        let motions = self.motions();
-        let mut jtj = Matrix6::zeros();
-        let mut jtr = Vector6::zeros();
-        for id in StringId::ALL {
-            let model = CrossingModel::new(self.jig, id, &Iso3::identity(), t)?;
-            let residual = model.yz() - at(self.measured, id);
-            let mut block = Matrix2x6::zeros();
-            for (k, motion) in motions.iter().enumerate() {
-                block.set_column(k, &model.d_yz_jig(motion));
-            }
-            jtj += block.transpose() * block;
-            jtr += block.transpose() * residual;
-        }
-        Some((jtj, jtr))
-    }
-
-    /// Solves `(JᵀJ + μI) δ = -Jᵀr`, raising `μ` tenfold until the step lowers the cost: the
-    /// new pose, its cost and the step's length. `None` when no damping helps.
-    fn damped_step(
-        &self,
-        t: &Iso3,
-        cost_now: f64,
-        jtj: &Matrix6<f64>,
-        jtr: &Vector6<f64>,
-        mu: &mut f64,
-    ) -> Option<(Iso3, f64, f64)> {
-        for _ in 0..MAX_DAMPING_RAISES {
-            let step = (jtj + Matrix6::identity() * *mu)
-                .cholesky()
-                .map(|c| c.solve(&-jtr));
-            if let Some(step) = step {
-                let trial = self.perturbed(t, &step);
-                let trial_cost = self.cost(&trial);
-                if trial_cost < cost_now {
-                    return Some((trial, trial_cost, step.norm()));
-                }
-            }
-            *mu *= 10.0;
-        }
-        None
-    }
-
     /// `Trans(pivot + u) · Rot(w) · Trans(-pivot) · t`: to first order every point moves by
     /// `u + w × (p - pivot)`, the motion [`FitProblem::motions`] describes.
     fn perturbed(&self, t: &Iso3, step: &Vector6<f64>) -> Iso3 {
@@ -939,6 +894,42 @@ impl<'a> FitProblem<'a> {
             rotate(e[1]),
             rotate(e[2]),
         ]
+    }
+}
+
+impl LsqProblem<U6> for FitProblem<'_> {
+    type Point = Iso3;
+    type Error = FivePointError;
+
+    /// `JᵀJ` and `Jᵀr` of the ten residuals, from the measurement model's derivatives with the
+    /// sensor as base frame.
+    fn linearize(&mut self, t: &Iso3) -> Result<NormalEquations<U6>, FivePointError> {
+        let motions = self.motions();
+        let mut jtj = Matrix6::zeros();
+        let mut jtr = Vector6::zeros();
+        let mut cost = 0.0;
+        for id in StringId::ALL {
+            // A string parallel to the sheet: the refinement cannot go on from here.
+            let model = CrossingModel::new(self.jig, id, &Iso3::identity(), t)
+                .ok_or(FivePointError::NotConverged { iterations: 0 })?;
+            let residual = model.yz() - at(self.measured, id);
+            let mut block = Matrix2x6::zeros();
+            for (k, motion) in motions.iter().enumerate() {
+                block.set_column(k, &model.d_yz_jig(motion));
+            }
+            jtj += block.transpose() * block;
+            jtr += block.transpose() * residual;
+            cost += residual.norm_squared();
+        }
+        Ok(NormalEquations { jtj, jtr, cost })
+    }
+
+    fn trial_cost(&self, t: &Iso3) -> Option<f64> {
+        Some(self.cost(t))
+    }
+
+    fn apply(&self, t: &Iso3, step: &Vector6<f64>) -> Iso3 {
+        self.perturbed(t, step)
     }
 }
 

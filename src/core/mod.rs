@@ -5,13 +5,17 @@
 //!
 //! Units: millimetres and radians inside this module; degrees appear only in the edge types
 //! ([`pose::Pose6`], [`robot::DhJointDeg`]) that files and interfaces exchange.
+pub mod align;
 pub mod data;
 pub mod five_point;
 pub mod fov;
 pub mod identify;
+pub mod ik;
 pub mod jig;
+pub mod lsq;
 pub mod measurement;
 pub mod plan;
+pub mod point;
 pub mod pose;
 pub mod profile;
 pub mod robot;

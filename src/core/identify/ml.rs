@@ -38,6 +38,7 @@ use super::observability::{
     self, ColumnInfo, Conditioning, Correlation, HeldReason, IdentifiabilityOptions,
     ObservabilityError,
 };
+use super::prior::{column_priors, PriorError, PriorOptions};
 use super::validation::{self, Outlier, OutlierOptions};
 use super::ParamId;
 use crate::core::data::CalibrationData;
@@ -125,6 +126,9 @@ pub struct MlOptions {
     pub max_passes: usize,
     pub identifiability: IdentifiabilityOptions,
     pub outliers: OutlierOptions,
+    /// Maximum a posteriori: a prior on every kinematic parameter (and optionally the jig's
+    /// holes), see [`super::prior`]. `None`: maximum likelihood, the data alone.
+    pub priors: Option<PriorOptions>,
 }
 
 impl Default for MlOptions {
@@ -139,6 +143,7 @@ impl Default for MlOptions {
             max_passes: 20,
             identifiability: IdentifiabilityOptions::default(),
             outliers: OutlierOptions::default(),
+            priors: None,
         }
     }
 }
@@ -180,6 +185,8 @@ pub enum MlError {
     Observability(#[from] ObservabilityError),
     #[error("the solver stopped without converging: {0}")]
     NotConverged(String),
+    #[error(transparent)]
+    Prior(#[from] PriorError),
     #[error("the covariance cannot be computed: the estimated parameters are not independent")]
     SingularCovariance,
 }
@@ -287,6 +294,23 @@ pub struct MlSolution {
     pub residuals: Vec<SampleResidual>,
     pub outliers: Vec<Outlier>,
     pub solver: SolverReport,
+    /// Per entry of `estimates`: the prior standard deviation (core units) and the posterior
+    /// over prior std ratio, when it had a prior.
+    pub prior_std: Vec<Option<(f64, f64)>>,
+}
+
+/// How much the data moved one parameter beyond its prior.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PriorRatio {
+    pub name: String,
+    pub unknown: Unknown,
+    /// Prior and posterior standard deviation in edge units (mm, degrees).
+    pub prior_std: f64,
+    pub posterior_std: f64,
+    /// Posterior over prior std with the noise figures as configured (not scaled by the
+    /// variance factor, so at most 1 by construction): 1 when the data added nothing, small
+    /// when they determine the parameter far better than the prior.
+    pub ratio: f64,
 }
 
 impl MlSolution {
@@ -311,6 +335,31 @@ impl MlSolution {
             .map(|s| s.unwrap_or(0.0).powi(2))
             .sum::<f64>()
             .sqrt()
+    }
+
+    /// Posterior over prior standard deviation of every estimate that had a prior.
+    pub fn prior_ratios(&self) -> Vec<PriorRatio> {
+        self.estimates
+            .iter()
+            .zip(&self.prior_std)
+            .filter_map(|(e, p)| {
+                let (prior, ratio) = (*p)?;
+                let edge = |v: f64| {
+                    if e.unknown.is_angle() {
+                        v.to_degrees()
+                    } else {
+                        v
+                    }
+                };
+                Some(PriorRatio {
+                    name: e.name.clone(),
+                    unknown: e.unknown,
+                    prior_std: edge(prior),
+                    posterior_std: edge(e.std),
+                    ratio,
+                })
+            })
+            .collect()
     }
 
     /// RMS of all residuals, mm.
@@ -349,6 +398,9 @@ fn validate(data: &CalibrationData, opts: &MlOptions) -> Result<(), MlError> {
         if !ok {
             return Err(MlError::BadParam(format!("{p:?}")));
         }
+    }
+    if let Some(priors) = &opts.priors {
+        priors.validate(&data.robot_nominal)?;
     }
     for s in &data.samples {
         if s.placement >= data.placements.len() {
@@ -513,7 +565,9 @@ pub(crate) fn fit(
     while report.passes < opts.max_passes.max(1) {
         report.passes += 1;
         let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
-        let problem = Problem::new(data, columns, opts.noise, &sqrt_weights);
+        let problem = Problem::new(data, columns, opts.noise, &sqrt_weights).with_priors(
+            column_priors(opts.priors.as_ref(), columns, &data.robot_nominal),
+        );
         let before = state.clone();
         let out = lm::minimize(&problem, state, &settings)?;
         report.iterations += out.iterations;
@@ -577,8 +631,14 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
 
     // Identifiability at the start values, configured noise, no robust weights.
     let ones = vec![1.0; data.samples.len()];
-    let problem0 = Problem::new(data, &candidates, opts.noise, &ones);
-    let j0 = problem0.dense_jacobian(&problem0.linearize(&start)?.blocks);
+    // With priors the test sees their pseudo-observations too: what the prior determines is
+    // identifiable.
+    let problem0 = Problem::new(data, &candidates, opts.noise, &ones).with_priors(column_priors(
+        opts.priors.as_ref(),
+        &candidates,
+        &data.robot_nominal,
+    ));
+    let j0 = problem0.with_prior_rows(problem0.dense_jacobian(&problem0.linearize(&start)?.blocks));
     let r0 = observability::triangular_factor(&j0);
     let conditioning_before = observability::conditioning_from_r(&r0, rows);
     let selection = observability::select_identifiable_from_r(&r0, &infos, &opts.identifiability)?;
@@ -610,11 +670,14 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
 
     // Uncertainty at the solution, with the weights that belong to it.
     let sqrt_weights: Vec<f64> = weights.iter().map(|w| w.sqrt()).collect();
-    let problem = Problem::new(data, &columns, opts.noise, &sqrt_weights);
+    let priors = column_priors(opts.priors.as_ref(), &columns, &data.robot_nominal);
+    let prior_std_only: Vec<Option<f64>> = priors.iter().map(|p| p.map(|p| p.std)).collect();
+    let problem = Problem::new(data, &columns, opts.noise, &sqrt_weights).with_priors(priors);
     let lin = problem.linearize(&state)?;
-    let (normal, _, cost) = problem.normal_equations(&lin.blocks);
+    let (normal, _, cost) = problem.normal_equations(&state, &lin.blocks);
     let conditioning_after = observability::conditioning_from_normal(&normal, rows);
-    let degrees_of_freedom = rows.saturating_sub(columns.len());
+    // Each prior is one pseudo-observation.
+    let degrees_of_freedom = (rows + problem.prior_rows()).saturating_sub(columns.len());
     let variance_factor = if degrees_of_freedom > 0 {
         cost / degrees_of_freedom as f64
     } else {
@@ -625,6 +688,11 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
     } else {
         observability::covariance_from_normal(&normal, 1.0).ok_or(MlError::SingularCovariance)?
     };
+    let prior_std: Vec<Option<(f64, f64)>> = prior_std_only
+        .iter()
+        .enumerate()
+        .map(|(i, p)| p.map(|p| (p, unscaled[(i, i)].max(0.0).sqrt() / p)))
+        .collect();
     let covariance = &unscaled
         * if variance_factor.is_finite() {
             variance_factor
@@ -684,8 +752,11 @@ pub fn solve(data: &CalibrationData, opts: &MlOptions) -> Result<MlSolution, MlE
         residuals,
         outliers,
         solver,
+        prior_std,
     })
 }
 
+#[cfg(test)]
+mod map_tests;
 #[cfg(test)]
 mod tests;

@@ -66,4 +66,5 @@ impl fmt::Display for ParamId {
 
 pub mod ml;
 pub mod observability;
+pub mod prior;
 pub mod validation;

@@ -1,4 +1,5 @@
-//! Levenberg-Marquardt on the normal equations, with Marquardt's scaling (the damping is
+//! Levenberg-Marquardt on the block-assembled normal equations, through the core's one damped
+//! least-squares kernel ([`crate::core::lsq`]) with Marquardt's scaling (the damping is
 //! proportional to the diagonal of `JᵀJ`, so millimetres and radians need no common scale).
 //!
 //! Why not the `levenberg-marquardt` crate, which the first version used: on the seed's
@@ -7,15 +8,15 @@
 //! `m x n` Jacobian, repeated for every iteration; with this solver the whole solve takes
 //! 0.9 ms. The problem's structure (each sample touches the global unknowns and its own
 //! placement's jig pose only) lets `JᵀJ` be assembled block by block for a fraction of that,
-//! and the
-//! identifiability stage has already removed the directions that would make the normal
+//! and the identifiability stage has already removed the directions that would make the normal
 //! equations ill-conditioned. The QR-based analysis is kept where precision matters (the
 //! rank test and the reported spectrum before the solve, see `observability`).
 
 use super::model::{Linearization, Problem};
 use super::unknowns::MlState;
 use super::MlError;
-use nalgebra::{DMatrix, DVector};
+use crate::core::lsq::{self, Damping, LsqProblem, LsqSettings, NormalEquations, Stop};
+use nalgebra::{DMatrix, DVector, Dyn};
 
 /// When to stop.
 #[derive(Debug, Clone, Copy)]
@@ -32,7 +33,7 @@ pub(super) struct LmOutcome {
     pub linearization: Linearization,
     pub iterations: usize,
     pub evaluations: usize,
-    /// `JᵀJ` at the final state.
+    /// `JᵀJ` at the final state (prior included).
     pub normal: DMatrix<f64>,
 }
 
@@ -44,77 +45,71 @@ fn step_to(state: &MlState, problem: &Problem, step: &DVector<f64>) -> MlState {
     out
 }
 
+/// The ML problem as the kernel sees it: the last linearisation's whiteners judge trial steps.
+struct Kernel<'p, 'a> {
+    problem: &'p Problem<'a>,
+    last: Option<Linearization>,
+}
+
+impl LsqProblem<Dyn> for Kernel<'_, '_> {
+    type Point = MlState;
+    type Error = MlError;
+
+    fn linearize(&mut self, state: &MlState) -> Result<NormalEquations<Dyn>, MlError> {
+        // Whiteners follow the estimate: every linearisation evaluates them at its point.
+        let lin = self.problem.linearize(state)?;
+        let (jtj, jtr, cost) = self.problem.normal_equations(state, &lin.blocks);
+        self.last = Some(lin);
+        Ok(NormalEquations { jtj, jtr, cost })
+    }
+
+    fn trial_cost(&self, state: &MlState) -> Option<f64> {
+        let whiteners = &self.last.as_ref()?.whiteners;
+        // A step that loses a string (parallel to the sheet) is a step too far, not an error.
+        self.problem.cost(state, whiteners).ok()
+    }
+
+    fn apply(&self, state: &MlState, step: &DVector<f64>) -> MlState {
+        step_to(state, self.problem, step)
+    }
+}
+
 /// Minimises the problem's cost from `state` over `problem.columns`.
 pub(super) fn minimize(
     problem: &Problem,
-    mut state: MlState,
+    state: MlState,
     settings: &LmSettings,
 ) -> Result<LmOutcome, MlError> {
-    let n = problem.columns.len();
-    let mut lin = problem.linearize(&state)?;
-    let (mut jtj, mut jtr, mut cost) = problem.normal_equations(&lin.blocks);
-    let mut lambda = 1e-4;
-    let mut evaluations = 1;
-    let mut iterations = 0;
-    let mut converged = n == 0;
-    while !converged && iterations < settings.max_iterations {
-        iterations += 1;
-        let mut damped = jtj.clone();
-        for i in 0..n {
-            // A column without effect still gets a positive diagonal.
-            damped[(i, i)] += lambda * jtj[(i, i)].max(f64::MIN_POSITIVE);
-        }
-        let Some(chol) = damped.cholesky() else {
-            lambda *= 10.0;
-            if lambda > 1e16 {
-                break;
-            }
-            continue;
-        };
-        let step = -chol.solve(&jtr);
-        // Decrease of the cost the linear model predicts for this step.
-        let predicted = -(2.0 * step.dot(&jtr) + (&jtj * &step).dot(&step));
-        if predicted.is_nan() || predicted <= settings.tolerance {
-            converged = true;
-            break;
-        }
-        let trial = step_to(&state, problem, &step);
-        evaluations += 1;
-        // A step that loses a string (parallel to the sheet) is a step too far, not an error.
-        match problem.cost(&trial, &lin.whiteners) {
-            Ok(c) if c.is_finite() && c < cost => {
-                let ratio = (cost - c) / predicted;
-                let decrease = cost - c;
-                state = trial;
-                // Whiteners follow the estimate: the new linearisation evaluates them at it.
-                lin = problem.linearize(&state)?;
-                (jtj, jtr, cost) = problem.normal_equations(&lin.blocks);
-                lambda = if ratio > 0.75 {
-                    (lambda / 3.0).max(1e-12)
-                } else if ratio < 0.25 {
-                    lambda * 2.0
-                } else {
-                    lambda
-                };
-                converged = decrease <= settings.tolerance;
-            }
-            _ => {
-                lambda *= 10.0;
-                // No step makes the cost smaller: this is the minimum to working precision.
-                converged = lambda > 1e16;
-            }
-        }
+    let kernel_settings = LsqSettings {
+        damping: Damping::Marquardt,
+        initial_lambda: 1e-4,
+        min_lambda: 1e-12,
+        max_lambda: 1e16,
+        max_rejections: usize::MAX,
+        max_iterations: settings.max_iterations,
+        cost_tolerance: settings.tolerance,
+        relative_cost_tolerance: 0.0,
+        step_tolerance: 0.0,
+    };
+    let mut kernel = Kernel {
+        problem,
+        last: None,
+    };
+    let out = lsq::minimize(&mut kernel, state, &kernel_settings)?;
+    let Some(linearization) = kernel.last else {
+        unreachable!("the kernel linearises at least once");
+    };
+    match out.stop {
+        Stop::Converged | Stop::NoDescent => Ok(LmOutcome {
+            state: out.point,
+            linearization,
+            iterations: out.attempts,
+            evaluations: out.evaluations,
+            normal: out.normal.jtj,
+        }),
+        Stop::Singular | Stop::IterationLimit => Err(MlError::NotConverged(format!(
+            "no convergence after {} iterations",
+            out.attempts
+        ))),
     }
-    if !converged {
-        return Err(MlError::NotConverged(format!(
-            "no convergence after {iterations} iterations"
-        )));
-    }
-    Ok(LmOutcome {
-        state,
-        linearization: lin,
-        iterations,
-        evaluations,
-        normal: jtj,
-    })
 }

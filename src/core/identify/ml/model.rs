@@ -9,6 +9,7 @@ use super::unknowns::{Hole, MlState, Unknown};
 use super::{MlError, NoiseModel, RobustLoss, MAX_JACOBIAN_ENTRIES, MAX_UNKNOWNS, ROWS_PER_SAMPLE};
 use crate::core::data::CalibrationData;
 use crate::core::identify::observability::ColumnInfo;
+use crate::core::identify::prior::ColumnPrior;
 use crate::core::identify::ParamId;
 use crate::core::jig::{FivePoints, Jig, StringId};
 use crate::core::measurement::CrossingModel;
@@ -220,6 +221,8 @@ pub(super) struct Problem<'a> {
     /// Per placement: indices into `columns` that its samples depend on.
     local: Vec<Vec<usize>>,
     local_unknowns: Vec<Vec<Unknown>>,
+    /// Per column: its prior (maximum a posteriori), if any.
+    priors: Vec<Option<ColumnPrior>>,
 }
 
 impl<'a> Problem<'a> {
@@ -250,7 +253,47 @@ impl<'a> Problem<'a> {
             sqrt_weights,
             local,
             local_unknowns,
+            priors: vec![None; columns.len()],
         }
+    }
+
+    /// The same problem with a prior on some columns (one entry per column): each adds the
+    /// pseudo-observation `(x - mean) / std` to the residuals.
+    pub fn with_priors(mut self, priors: Vec<Option<ColumnPrior>>) -> Self {
+        debug_assert_eq!(priors.len(), self.columns.len());
+        self.priors = priors;
+        self.priors.resize(self.columns.len(), None);
+        self
+    }
+
+    /// Number of prior pseudo-observations.
+    pub fn prior_rows(&self) -> usize {
+        self.priors.iter().flatten().count()
+    }
+
+    /// The prior's part of the cost at `state`.
+    fn prior_cost(&self, state: &MlState) -> f64 {
+        self.columns
+            .iter()
+            .zip(&self.priors)
+            .filter_map(|(u, p)| p.map(|p| ((state.get(u) - p.mean) / p.std).powi(2)))
+            .sum()
+    }
+
+    /// The prior rows appended to a dense Jacobian (for the identifiability test).
+    pub fn with_prior_rows(&self, jacobian: DMatrix<f64>) -> DMatrix<f64> {
+        let rows = jacobian.nrows();
+        let mut out = jacobian.resize_vertically(rows + self.prior_rows(), 0.0);
+        for (k, (c, p)) in self
+            .priors
+            .iter()
+            .enumerate()
+            .filter_map(|(c, p)| p.map(|p| (c, p)))
+            .enumerate()
+        {
+            out[(rows + k, c)] = 1.0 / p.std;
+        }
+        out
     }
 
     pub fn rows(&self) -> usize {
@@ -296,11 +339,16 @@ impl<'a> Problem<'a> {
             let r = whiteners[i] * (measured(&s.points) - e.predicted) * self.sqrt_weights[i];
             cost += r.norm_squared();
         }
-        Ok(cost)
+        Ok(cost + self.prior_cost(state))
     }
 
-    /// `(JᵀJ, Jᵀr, Σ |r|²)` from blocks with Jacobians.
-    pub fn normal_equations(&self, blocks: &[Block]) -> (DMatrix<f64>, DVector<f64>, f64) {
+    /// `(JᵀJ, Jᵀr, Σ |r|²)` from blocks with Jacobians, at `state` (the prior's
+    /// pseudo-observations included).
+    pub fn normal_equations(
+        &self,
+        state: &MlState,
+        blocks: &[Block],
+    ) -> (DMatrix<f64>, DVector<f64>, f64) {
         let n = self.columns.len();
         let mut jtj = DMatrix::zeros(n, n);
         let mut jtr = DVector::zeros(n);
@@ -316,6 +364,14 @@ impl<'a> Problem<'a> {
                 for (c, &cc) in idx.iter().enumerate() {
                     jtj[(ca, cc)] += jtj_local[(a, c)];
                 }
+            }
+        }
+        for (c, (u, p)) in self.columns.iter().zip(&self.priors).enumerate() {
+            if let Some(p) = p {
+                let r = (state.get(u) - p.mean) / p.std;
+                jtj[(c, c)] += 1.0 / (p.std * p.std);
+                jtr[c] += r / p.std;
+                cost += r * r;
             }
         }
         (jtj, jtr, cost)
