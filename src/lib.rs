@@ -20,9 +20,11 @@
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
-//! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
-//!   (`protocol/sensor.md`), each behind a trait.
-//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
+//! - [`devices`]: links to the robot controller (`protocol/robot.md`; Universal Robots:
+//!   `protocol/ur.md`, in `devices::robot::ur`) and the laser sensor (`protocol/sensor.md`),
+//!   each behind a trait.
+//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo
+//!   (`mock::ur`: a Universal Robots controller's RTDE server and script sink).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;

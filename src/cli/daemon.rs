@@ -69,5 +69,21 @@ pub fn check_config(args: &CheckConfigArgs, out: &mut dyn Write) -> Result<(), D
         poses,
         s.state_dir.display()
     );
+    if let crate::devices::robot::LinkConfig::Ur(ur) = &s.links.robot.link {
+        let _ = writeln!(out, "{}", ur_limits_note(ur));
+    }
     Ok(())
+}
+
+/// What an integrator must know about the UR path before commissioning (`protocol/ur.md`).
+pub fn ur_limits_note(ur: &crate::devices::robot::UrLinkConfig) -> String {
+    format!(
+        "robot link: Universal Robots at {} (RTDE {}, URScript on {}, {} Hz). Limits of this path: \
+         an e-Series controller in local control ignores programs from the network (switch the \
+         pendant to remote control); the secondary interface acknowledges nothing, so a move \
+         counts as accepted only when RTDE shows its program running within {} ms, else it is \
+         reported unconfirmed and never re-sent; any program running on the controller is \
+         replaced by the next move or stop.",
+        ur.host, ur.rtde_port, ur.script_port, ur.frequency_hz, ur.accept_timeout_ms
+    )
 }

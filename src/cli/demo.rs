@@ -5,6 +5,7 @@
 //! operator over the operator port: start, move the jig when asked, accept. At the end it
 //! prints the report and the error of the accepted SCP against the simulated ground truth.
 
+use super::mock_cell::RobotProtocol;
 use super::EXIT_FAILURE;
 use crate::core::pose::Pose6;
 use crate::daemon::api::{Command, Event, Phase};
@@ -13,7 +14,9 @@ use crate::daemon::operator::protocol::StreamLine;
 use crate::daemon::operator::{OperatorClient, OperatorConfig};
 use crate::daemon::service;
 use crate::devices::robot::LinkConfig;
+use crate::devices::robot::UrLinkConfig;
 use crate::mock::cell::{MockCell, MockCellConfig};
+use crate::mock::ur::MockUr;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -37,6 +40,10 @@ pub struct DemoArgs {
     /// Print the final result as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The robot controller protocol the daemon speaks to the simulated cell: `line`
+    /// (`protocol/robot.md`) or `ur` (URScript on the secondary interface, RTDE state).
+    #[arg(long, value_enum, default_value_t = RobotProtocol::Line)]
+    pub robot_protocol: RobotProtocol,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -75,6 +82,23 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(err)?;
     raw.links.robot.link = LinkConfig::Tcp {
         address: cell.robot_addr().to_string(),
+    };
+    // Kept until the demo ends.
+    let _ur = match args.robot_protocol {
+        RobotProtocol::Line => None,
+        RobotProtocol::Ur => {
+            let ur = MockUr::new(cell.robot.clone(), Default::default());
+            let server = ur.serve_on_own_thread().map_err(err)?;
+            raw.links.robot.link = LinkConfig::Ur(UrLinkConfig {
+                rtde_port: server.rtde_addr.port(),
+                script_port: server.script_addr.port(),
+                // The simulated arm's maximum, so the campaign's percentages mean the same.
+                max_joint_speed_deg_s: args.joint_speed_deg_s,
+                max_joint_accel_deg_s2: (20.0 * args.joint_speed_deg_s).min(100_000.0),
+                ..UrLinkConfig::new("127.0.0.1")
+            });
+            Some(server)
+        }
     };
     raw.links.sensor.address = cell.sensor_addr().to_string();
     raw.state.directory = state_dir.clone();

@@ -20,6 +20,20 @@ pub struct MockCellArgs {
     /// Address of the control port.
     #[arg(long, default_value = "127.0.0.1:0")]
     pub control: String,
+    /// Which robot controller the cell also serves: `line` (`protocol/robot.md`, always on)
+    /// or `ur` (a Universal Robots controller: RTDE and the secondary interface,
+    /// `protocol/ur.md`), both moving the same simulated arm.
+    #[arg(long, value_enum, default_value_t = RobotProtocol::Line)]
+    pub robot_protocol: RobotProtocol,
+}
+
+/// The robot controller protocol a simulated cell serves (`--robot-protocol`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RobotProtocol {
+    /// `protocol/robot.md` over TCP (and a pty with `--pty`).
+    Line,
+    /// Universal Robots: RTDE state and URScript on the secondary interface.
+    Ur,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -62,12 +76,23 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         let control = tokio::net::TcpListener::bind(&args.control)
             .await
             .map_err(|e| start(&e))?;
-        let endpoints = serde_json::json!({
+        let mut endpoints = serde_json::json!({
             "robot": cell.robot_addr().to_string(),
             "robot_pty": cell.robot_pty_path(),
             "sensor": cell.sensor_addr().to_string(),
             "control": control.local_addr().map_err(|e| start(&e))?.to_string(),
         });
+        // Kept for as long as the cell runs.
+        let _ur_server = match args.robot_protocol {
+            RobotProtocol::Line => None,
+            RobotProtocol::Ur => {
+                let ur = crate::mock::ur::MockUr::new(cell.robot.clone(), Default::default());
+                let server = ur.serve().await.map_err(|e| start(&e))?;
+                endpoints["ur_rtde"] = server.rtde_addr().to_string().into();
+                endpoints["ur_script"] = server.script_addr().to_string().into();
+                Some((ur, server))
+            }
+        };
         let _ = writeln!(out, "{endpoints}");
         let _ = out.flush();
         let cell = std::sync::Arc::new(cell);

@@ -13,7 +13,7 @@ use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 
 /// Runs the default campaign to the decision, checks the disk, the result against the mock's
 /// ground truth, and accepts it. Returns the campaign id.
-async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &Daemon) -> String {
+pub(super) async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &Daemon) -> String {
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
     assert_eq!(

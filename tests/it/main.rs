@@ -21,3 +21,8 @@ mod sensor_link;
 mod solve_cli;
 mod solve_report_doc;
 mod state_doc;
+mod ur_daemon;
+mod ur_decoders;
+mod ur_doc;
+mod ur_link;
+mod ur_python;

@@ -29,7 +29,7 @@ mod rtde_server;
 pub mod script;
 mod script_sink;
 
-pub use rtde_server::MockUrServer;
+pub use rtde_server::{MockUrServer, MockUrThread};
 
 use super::robot::MockRobot;
 use crate::devices::robot::ur::rtde::UrcontrolVersion;

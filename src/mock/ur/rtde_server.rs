@@ -256,3 +256,66 @@ fn value_of(name: &str, state: &UrState) -> Value {
         _ => Value::Double(0.0),
     }
 }
+
+/// [`MockUr::serve`] on a thread of its own with its own runtime, like a controller of its own
+/// (the demo runs the daemon on the caller's runtime). Stops when dropped.
+pub struct MockUrThread {
+    pub rtde_addr: SocketAddr,
+    pub script_addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for MockUrThread {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+impl MockUr {
+    pub fn serve_on_own_thread(&self) -> io::Result<MockUrThread> {
+        let ur = self.clone();
+        let (started_tx, started) = std::sync::mpsc::channel();
+        let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("mock-ur".into())
+            .spawn(move || {
+                let runtime = match tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                {
+                    Ok(runtime) => runtime,
+                    Err(e) => {
+                        let _ = started_tx.send(Err(e));
+                        return;
+                    }
+                };
+                runtime.block_on(async move {
+                    match ur.serve().await {
+                        Ok(server) => {
+                            let _ = started_tx.send(Ok((server.rtde_addr(), server.script_addr())));
+                            let _ = stop_rx.await;
+                            drop(server);
+                        }
+                        Err(e) => {
+                            let _ = started_tx.send(Err(e));
+                        }
+                    }
+                });
+            })?;
+        let (rtde_addr, script_addr) = started
+            .recv()
+            .map_err(|_| io::Error::other("the mock UR thread ended"))??;
+        Ok(MockUrThread {
+            rtde_addr,
+            script_addr,
+            stop: Some(stop),
+            thread: Some(thread),
+        })
+    }
+}

@@ -279,3 +279,72 @@ pub fn config(data: &[u8]) {
         }
     }
 }
+
+/// `protocol/ur.md`: RTDE framing, both package directions, the link's recipe, and the mock
+/// UR controller's URScript reader.
+pub fn ur_rtde(data: &[u8]) {
+    use scpcal::devices::robot::ur::rtde::{
+        ClientPackage, ControllerPackage, RawPackage, RtdeCodec, MAX_PACKAGE_LEN,
+    };
+    use scpcal::devices::robot::ur::state::UrState;
+    use scpcal::mock::ur::script::{parse_program, take_program};
+
+    let check_package = |raw: &RawPackage| {
+        match ClientPackage::decode(raw) {
+            // What was read is written back and reads the same (a tolerated trailing comma in
+            // a variable list is not written back).
+            Ok(p) => {
+                let again = p.encode().expect("re-encodes");
+                assert_eq!(ClientPackage::decode(&again).expect("decodes again"), p);
+            }
+            Err(e) => assert_error_text(&e, "RTDE client package"),
+        }
+        match ControllerPackage::decode(raw) {
+            Ok(p) => {
+                let again = p.encode().expect("re-encodes");
+                assert_eq!(ControllerPackage::decode(&again).expect("decodes again"), p);
+                if let ControllerPackage::Data { recipe_id, body } = &p {
+                    let recipe = UrState::recipe(*recipe_id);
+                    match recipe.decode(*recipe_id, body) {
+                        Ok(values) => {
+                            assert_eq!(recipe.encode(&values).expect("re-encodes"), *body);
+                            let state = UrState::from_values(&values).expect("the link's recipe");
+                            let _ = state.controller_state(0.05);
+                        }
+                        Err(e) => assert_error_text(&e, "RTDE data package"),
+                    }
+                }
+            }
+            Err(e) => assert_error_text(&e, "RTDE controller package"),
+        }
+    };
+    let (size, pieces) = chunks(data);
+    let mut codec = RtdeCodec;
+    let mut buffer = BytesMut::new();
+    'stream: for piece in pieces {
+        buffer.extend_from_slice(piece);
+        loop {
+            match codec.decode(&mut buffer) {
+                Ok(Some(raw)) => check_package(&raw),
+                Ok(None) => break,
+                Err(e) => {
+                    assert_error_text(&e, "RTDE framing");
+                    break 'stream;
+                }
+            }
+        }
+        assert!(
+            buffer.len() <= MAX_PACKAGE_LEN + size,
+            "RTDE buffer grew to {}",
+            buffer.len()
+        );
+    }
+    let mut rest = data;
+    while let Some((program, used)) = take_program(rest) {
+        assert!(used > 0 && used <= rest.len());
+        if let Err(e) = parse_program(&program) {
+            assert_error_text(&e, "URScript");
+        }
+        rest = &rest[used..];
+    }
+}

@@ -236,14 +236,14 @@ impl UrClient {
             .ask(
                 &mut framed,
                 ClientPackage::RequestProtocolVersion(2),
-                "protocol version",
+                "RTDE protocol version",
             )
             .await?
         {
             ControllerPackage::ProtocolVersionAccepted(true) => {}
             _ => {
                 return Err(step(
-                    "protocol version",
+                    "RTDE protocol version",
                     "refused RTDE protocol version 2 (needs PolyScope 3.4 or 5.0 and later)".into(),
                 ))
             }
@@ -252,16 +252,21 @@ impl UrClient {
             .ask(
                 &mut framed,
                 ClientPackage::GetUrcontrolVersion,
-                "controller version",
+                "RTDE controller version",
             )
             .await?
         {
             ControllerPackage::UrcontrolVersion(v) => v,
-            other => return Err(step("controller version", format!("unexpected {other:?}"))),
+            other => {
+                return Err(step(
+                    "RTDE controller version",
+                    format!("unexpected {other:?}"),
+                ))
+            }
         };
         if version.major < 5 && self.config.frequency_hz > CB3_MAX_FREQUENCY_HZ {
             return Err(step(
-                "output setup",
+                "RTDE output setup",
                 format!(
                     "a CB3 controller ({}.{}) serves at most {CB3_MAX_FREQUENCY_HZ} Hz, link.frequency_hz is {}",
                     version.major, version.minor, self.config.frequency_hz
@@ -273,24 +278,27 @@ impl UrClient {
             frequency_hz: self.config.frequency_hz,
             variables: variables.clone(),
         };
-        let recipe = match self.ask(&mut framed, setup, "output setup").await? {
+        let recipe = match self.ask(&mut framed, setup, "RTDE output setup").await? {
             ControllerPackage::SetupOutputs { recipe_id, types } => {
                 Recipe::from_setup_reply(&variables, recipe_id, &types)
-                    .map_err(|e| step("output setup", e.to_string()))?
+                    .map_err(|e| step("RTDE output setup", e.to_string()))?
             }
-            other => return Err(step("output setup", format!("unexpected {other:?}"))),
+            other => return Err(step("RTDE output setup", format!("unexpected {other:?}"))),
         };
         if recipe.fields != UrState::recipe(recipe.id).fields {
             return Err(step(
-                "output setup",
+                "RTDE output setup",
                 format!("unexpected variable types {:?}", recipe.fields),
             ));
         }
-        match self.ask(&mut framed, ClientPackage::Start, "start").await? {
+        match self
+            .ask(&mut framed, ClientPackage::Start, "RTDE start")
+            .await?
+        {
             ControllerPackage::Started(true) => {}
             _ => {
                 return Err(step(
-                    "start",
+                    "RTDE start",
                     "the controller refused to start the stream".into(),
                 ))
             }
@@ -564,9 +572,11 @@ impl UrClient {
         let accept = Duration::from_millis(self.config.accept_timeout_ms);
         let deadline = Instant::now() + accept;
         let mut after = seq_before;
+        let mut packages = 0;
         loop {
             match self.package_after(after, deadline).await {
                 Ok((seq, state)) => {
+                    packages += 1;
                     let target_moved = state
                         .target_q_rad
                         .iter()
@@ -577,6 +587,8 @@ impl UrClient {
                     }
                     after = seq;
                 }
+                // Silence, not a refusal: say so.
+                Err(e @ RobotError::Timeout { .. }) if packages == 0 => return Err(e),
                 Err(RobotError::Timeout { .. }) if Instant::now() >= deadline => {
                     return Err(RobotError::Handshake {
                         step: "movej",

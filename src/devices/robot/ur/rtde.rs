@@ -209,6 +209,9 @@ fn text(kind: u8, bytes: &[u8]) -> Result<String, RtdeError> {
 
 fn names(kind: u8, bytes: &[u8]) -> Result<Vec<String>, RtdeError> {
     let joined = text(kind, bytes)?;
+    // One trailing comma is tolerated: `ur_rtde` 1.6.5 (PyPI) ends its variable list with one
+    // (seen on the wire in `tests/it/ur_python.rs`), and controllers serve it.
+    let joined = joined.strip_suffix(',').unwrap_or(&joined);
     if joined.is_empty() {
         return Ok(Vec::new());
     }
@@ -222,14 +225,13 @@ fn names(kind: u8, bytes: &[u8]) -> Result<Vec<String>, RtdeError> {
     Ok(list)
 }
 
-fn join(kind: u8, list: &[String]) -> Result<Vec<u8>, RtdeError> {
+fn join(list: &[String]) -> Result<Vec<u8>, RtdeError> {
     if list.len() > MAX_VARIABLES {
         return Err(RtdeError::TooManyVariables(list.len()));
     }
     if list.iter().any(|n| n.is_empty() || n.contains(',')) {
         return Err(RtdeError::EmptyVariable);
     }
-    let _ = kind;
     Ok(list.join(",").into_bytes())
 }
 
@@ -322,12 +324,10 @@ impl ClientPackage {
                     return Err(RtdeError::Frequency(*frequency_hz));
                 }
                 let mut payload = frequency_hz.to_be_bytes().to_vec();
-                payload.extend(join(kind::SETUP_OUTPUTS, variables)?);
+                payload.extend(join(variables)?);
                 (kind::SETUP_OUTPUTS, payload)
             }
-            ClientPackage::SetupInputs { variables } => {
-                (kind::SETUP_INPUTS, join(kind::SETUP_INPUTS, variables)?)
-            }
+            ClientPackage::SetupInputs { variables } => (kind::SETUP_INPUTS, join(variables)?),
             ClientPackage::Start => (kind::START, Vec::new()),
             ClientPackage::Pause => (kind::PAUSE, Vec::new()),
             ClientPackage::Data { recipe_id, body } => {
@@ -463,12 +463,12 @@ impl ControllerPackage {
             }
             ControllerPackage::SetupOutputs { recipe_id, types } => {
                 let mut payload = vec![*recipe_id];
-                payload.extend(join(kind::SETUP_OUTPUTS, types)?);
+                payload.extend(join(types)?);
                 (kind::SETUP_OUTPUTS, payload)
             }
             ControllerPackage::SetupInputs { recipe_id, types } => {
                 let mut payload = vec![*recipe_id];
-                payload.extend(join(kind::SETUP_INPUTS, types)?);
+                payload.extend(join(types)?);
                 (kind::SETUP_INPUTS, payload)
             }
             ControllerPackage::Started(ok) => (kind::START, vec![u8::from(*ok)]),
