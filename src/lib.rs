@@ -24,8 +24,11 @@
 //!   (`protocol/sensor.md`), each behind a trait.
 //!   - [`devices::robot::simple_message`]: ROS-Industrial simple_message to the ABB, Fanuc,
 //!     Motoman and Stäubli server programs (`protocol/simple-message.md`).
+//!   - [`devices::robot::ur`]: Universal Robots, URScript moves on the secondary interface
+//!     and state over RTDE (`protocol/ur.md`).
 //! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo
-//!   ([`mock::simple_message`]: one behaviour per vendor server program).
+//!   ([`mock::simple_message`]: one behaviour per vendor server program; [`mock::ur`]: a
+//!   Universal Robots controller's RTDE server and script sink).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;

@@ -13,7 +13,9 @@ use crate::daemon::operator::protocol::StreamLine;
 use crate::daemon::operator::{OperatorClient, OperatorConfig};
 use crate::daemon::service;
 use crate::devices::robot::LinkConfig;
+use crate::devices::robot::UrLinkConfig;
 use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
+use crate::mock::ur::MockUr;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -37,7 +39,9 @@ pub struct DemoArgs {
     /// Print the final result as JSON instead of text.
     #[arg(long)]
     pub json: bool,
-    /// The controller program the simulated robot behaves as; the daemon speaks its protocol.
+    /// The controller program the simulated robot behaves as; the daemon speaks its protocol:
+    /// `line` (`protocol/robot.md`), a vendor's simple_message server
+    /// (`protocol/simple-message.md`) or `ur` (URScript and RTDE, `protocol/ur.md`).
     #[arg(long, value_enum, default_value_t = RobotProtocol::Line)]
     pub robot_protocol: RobotProtocol,
 }
@@ -85,6 +89,23 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         None => LinkConfig::Tcp {
             address: cell.robot_addr().to_string(),
         },
+    };
+    // Kept until the demo ends.
+    let _ur = match args.robot_protocol {
+        RobotProtocol::Ur => {
+            let ur = MockUr::new(cell.robot.clone(), Default::default());
+            let server = ur.serve_on_own_thread().map_err(err)?;
+            raw.links.robot.link = LinkConfig::Ur(UrLinkConfig {
+                rtde_port: server.rtde_addr.port(),
+                script_port: server.script_addr.port(),
+                // The simulated arm's maximum, so the campaign's percentages mean the same.
+                max_joint_speed_deg_s: args.joint_speed_deg_s,
+                max_joint_accel_deg_s2: (20.0 * args.joint_speed_deg_s).min(100_000.0),
+                ..UrLinkConfig::new("127.0.0.1")
+            });
+            Some(server)
+        }
+        _ => None,
     };
     raw.links.sensor.address = cell.sensor_addr().to_string();
     raw.state.directory = state_dir.clone();

@@ -20,7 +20,10 @@ pub struct MockCellArgs {
     /// Address of the control port.
     #[arg(long, default_value = "127.0.0.1:0")]
     pub control: String,
-    /// Also serve this controller program's protocol (the line protocol is always served).
+    /// Also serve this controller program's protocol (the line protocol is always served):
+    /// a vendor's ROS-Industrial simple_message server, or `ur` (a Universal Robots
+    /// controller: RTDE and the secondary interface, `protocol/ur.md`), all moving the same
+    /// simulated arm.
     #[arg(long, value_enum)]
     pub robot_protocol: Option<RobotProtocol>,
 }
@@ -78,6 +81,17 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
             endpoints["robot_motion"] = motion.to_string().into();
             endpoints["robot_state"] = state.to_string().into();
         }
+        // Kept for as long as the cell runs.
+        let _ur_server = match config.robot_protocol {
+            RobotProtocol::Ur => {
+                let ur = crate::mock::ur::MockUr::new(cell.robot.clone(), Default::default());
+                let server = ur.serve().await.map_err(|e| start(&e))?;
+                endpoints["ur_rtde"] = server.rtde_addr().to_string().into();
+                endpoints["ur_script"] = server.script_addr().to_string().into();
+                Some((ur, server))
+            }
+            _ => None,
+        };
         let _ = writeln!(out, "{endpoints}");
         let _ = out.flush();
         let cell = std::sync::Arc::new(cell);

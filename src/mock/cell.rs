@@ -50,13 +50,15 @@ pub enum RobotProtocol {
     Motoman,
     /// ROS-Industrial simple_message, staubli_val3_driver.
     Staubli,
+    /// Universal Robots: RTDE state and URScript on the secondary interface (`mock::ur`).
+    Ur,
 }
 
 impl RobotProtocol {
     /// The simple_message profile, for the protocols that are one.
     pub fn simple_message_profile(self) -> Option<Profile> {
         match self {
-            RobotProtocol::Line => None,
+            RobotProtocol::Line | RobotProtocol::Ur => None,
             RobotProtocol::Abb => Some(Profile::Abb),
             RobotProtocol::Fanuc => Some(Profile::Fanuc),
             RobotProtocol::Motoman => Some(Profile::Motoman),

@@ -18,13 +18,14 @@ mod checks;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-const TARGETS: [(&str, fn(&[u8])); 6] = [
+const TARGETS: [(&str, fn(&[u8])); 7] = [
     ("simple_message", checks::simple_message),
     ("robot_codec", checks::robot_codec),
     ("sensor_codec", checks::sensor_codec),
     ("operator_request", checks::operator_request),
     ("dataset", checks::dataset),
     ("config", checks::config),
+    ("ur_rtde", checks::ur_rtde),
 ];
 
 /// Largest input the mutator builds (the big formats' seeds are a few kB).
