@@ -20,6 +20,10 @@
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
+//!   pure functions of the identified `t_flange_sensor`.
+//! - [`report`]: pure formatting of results: the ML report sections, the SVG picture, the
+//!   verdict against the `[acceptance]` criteria.
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
 //! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
@@ -29,6 +33,7 @@ pub mod cli;
 pub mod core;
 pub mod daemon;
 pub mod devices;
+pub mod export;
 pub mod format;
 pub mod mock;
 pub mod report;

@@ -8,6 +8,8 @@
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
+pub mod docs;
+pub mod export;
 mod jig_pose;
 pub mod ml_solve;
 pub mod mock_cell;
@@ -33,7 +35,7 @@ pub const EXIT_CONFIG: u8 = 78;
 
 /// On-site sensor-center-position calibration.
 #[derive(Debug, Parser)]
-#[command(name = "scpcal", version, about)]
+#[command(name = "scpcal", version = docs::VERSION, about)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -57,6 +59,12 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Plan a configured campaign's poses and predict their accuracy, before anything moves.
     Plan(plan::PlanArgs),
+    /// Print a calibration as a controller tool frame, URDF/ROS transform or JSON.
+    Export(export::ExportArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions(docs::CompletionsArgs),
+    /// Print the man page scpcal(1) (roff).
+    Man(docs::ManArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -76,6 +84,10 @@ pub enum CliError {
     Demo(#[from] demo::DemoError),
     #[error(transparent)]
     Plan(#[from] plan::PlanCliError),
+    #[error(transparent)]
+    Export(#[from] export::ExportCliError),
+    #[error(transparent)]
+    Docs(#[from] docs::DocsError),
 }
 
 impl CliError {
@@ -88,6 +100,8 @@ impl CliError {
             CliError::MockCell(e) => e.exit_code(),
             CliError::Demo(e) => e.exit_code(),
             CliError::Plan(e) => e.exit_code(),
+            CliError::Export(e) => e.exit_code(),
+            CliError::Docs(e) => e.exit_code(),
         }
     }
 }
@@ -111,5 +125,8 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::MockCell(args) => mock_cell::run(args, out).map_err(CliError::from),
         Command::Demo(args) => demo::run(args, out).map_err(CliError::from),
         Command::Plan(args) => plan::run(args, out).map_err(CliError::from),
+        Command::Export(args) => export::run(args, out).map_err(CliError::from),
+        Command::Completions(args) => docs::completions(args, out).map_err(CliError::from),
+        Command::Man(args) => docs::man(args, out).map_err(CliError::from),
     }
 }

@@ -6,8 +6,12 @@
 //! 3. the singular value spectrum of the whitened Jacobian (columns scaled to unit norm), for
 //!    every candidate unknown before the solve and for the estimated ones after it.
 //!
-//! The input is plain numbers ([`Figure`]) so that any estimator's report can be drawn.
+//! The input is plain numbers ([`Figure`]) so that any estimator's report can be drawn;
+//! [`Annotations`] add the identified SCP with its std and the verdict above the panels.
+//! Every sample's id is written on the x axis; a panel the method leaves empty says so; legends
+//! sit above their panel, off the data.
 
+use crate::core::pose::Pose6;
 use std::fmt::Write as _;
 
 /// What the picture shows.
@@ -41,12 +45,30 @@ pub struct FigureSample {
     pub residual_per_string_mm: Option<[f64; 5]>,
 }
 
+/// What the picture says above the panels, when the caller knows it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Annotations {
+    /// The identified `t_flange_sensor` (mm, degrees, `trans-rz-ry-rx`).
+    pub scp: Option<Pose6>,
+    /// Its standard deviations.
+    pub scp_std: Option<Pose6>,
+    /// `Some(true)` pass, `Some(false)` fail.
+    pub verdict_pass: Option<bool>,
+    /// The failed criteria, each with its figure.
+    pub verdict_reasons: Vec<String>,
+}
+
 const WIDTH: f64 = 1000.0;
 const PANEL_HEIGHT: f64 = 260.0;
 const LEFT: f64 = 80.0;
 const RIGHT: f64 = 30.0;
-const TOP: f64 = 60.0;
-const GAP: f64 = 90.0;
+const TOP: f64 = 70.0;
+/// Room under a panel for the rotated sample ids and the placement names, and above the next
+/// one for its title and legend.
+const GAP: f64 = 125.0;
+const HEADER_LINE: f64 = 18.0;
+const PASS: &str = "#1a7f37";
+const FAIL: &str = "#c62828";
 const BEFORE: &str = "#d95f02";
 const AFTER: &str = "#1b65b0";
 const STRING_COLOURS: [&str; 5] = ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#a6761d"];
@@ -138,7 +160,7 @@ impl Panel {
         );
         let _ = write!(
             out,
-            r##"<text x="{LEFT}" y="{}" font-size="15" font-weight="bold">{}</text>"##,
+            r##"<text x="{LEFT}" y="{}" font-size="14" font-weight="bold">{}</text>"##,
             self.top - 12.0,
             escape(title)
         );
@@ -183,21 +205,22 @@ fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
         })
 }
 
-/// A legend in the top right corner inside a panel whose top edge is at `top`.
+/// A legend right-aligned above the panel whose top edge is at `top`, on the title's line:
+/// never over the data.
 fn legend(out: &mut String, top: f64, items: &[(&str, &str)]) {
     let widths: Vec<f64> = items
         .iter()
         .map(|(_, l)| 22.0 + 6.8 * l.chars().count() as f64)
         .collect();
     let total: f64 = widths.iter().sum::<f64>() + 8.0;
-    let right = LEFT + Panel::width() - 6.0;
+    let right = LEFT + Panel::width();
     let _ = write!(
         out,
         r##"<rect x="{:.1}" y="{:.1}" width="{total:.1}" height="22" fill="white" fill-opacity="0.85" stroke="#ccc"/>"##,
         right - total,
-        top + 6.0
+        top - 27.0
     );
-    let y = top + 21.0;
+    let y = top - 12.0;
     let mut x = right - total + 12.0;
     for ((colour, label), w) in items.iter().zip(&widths) {
         let _ = write!(
@@ -230,16 +253,39 @@ fn layout(fig: &Figure) -> (Vec<f64>, Vec<(f64, f64)>, f64) {
     (xs, spans, (x - 1.5).max(1.0))
 }
 
+/// Each sample's id under its position (rotated to fit), then the placement names below.
 fn placement_labels(out: &mut String, fig: &Figure, panel: &Panel, spans: &[(f64, f64)]) {
+    let (xs, _, _) = layout(fig);
+    let bottom = panel.top + PANEL_HEIGHT;
+    for (s, x) in samples(fig).zip(&xs) {
+        let _ = write!(
+            out,
+            r##"<text transform="translate({:.1} {:.1}) rotate(-60)" font-size="10" text-anchor="end">{}</text>"##,
+            panel.x(*x) + 3.0,
+            bottom + 12.0,
+            escape(&s.id)
+        );
+    }
     for (p, (a, b)) in fig.placements.iter().zip(spans) {
         let _ = write!(
             out,
             r##"<text x="{:.1}" y="{:.1}" font-size="12" text-anchor="middle">placement {}</text>"##,
             panel.x((a + b) / 2.0),
-            panel.top + PANEL_HEIGHT + 18.0,
+            bottom + 62.0,
             escape(&p.name)
         );
     }
+}
+
+/// A note in the middle of a panel that has nothing to show, saying why.
+fn empty_note(out: &mut String, top: f64, text: &str) {
+    let _ = write!(
+        out,
+        r##"<text x="{:.1}" y="{:.1}" font-size="13" text-anchor="middle" fill="#666">{}</text>"##,
+        LEFT + Panel::width() / 2.0,
+        top + PANEL_HEIGHT / 2.0,
+        escape(text)
+    );
 }
 
 fn samples(fig: &Figure) -> impl Iterator<Item = &FigureSample> {
@@ -264,9 +310,15 @@ fn fig5_panel(out: &mut String, fig: &Figure, top: f64) {
     };
     panel.frame(
         out,
-        "Seed Fig. 5: distance base \u{2192} jig origin, minus the placement mean",
-        "deviation, mm",
+        "jig distance deviation per sample (Fig. 5 of the seed paper)",
+        "distance to the jig minus placement mean, mm",
     );
+    if !samples(fig).any(|s| {
+        s.deviation_before_mm.is_some_and(f64::is_finite)
+            || s.deviation_after_mm.is_some_and(f64::is_finite)
+    }) {
+        empty_note(out, top, "no sample has a jig pose from its five points");
+    }
     let zero = panel.y(0.0);
     let _ = write!(
         out,
@@ -317,9 +369,16 @@ fn residual_panel(out: &mut String, fig: &Figure, top: f64) {
     };
     panel.frame(
         out,
-        "Residuals per sample and string, |measured \u{2212} predicted|",
-        "mm",
+        "residual per sample and string, |measured \u{2212} predicted| (ML fit)",
+        "residual, mm",
     );
+    if !samples(fig).any(|s| s.residual_per_string_mm.is_some()) {
+        empty_note(
+            out,
+            top,
+            "this method gives no residuals per string (the seed's estimator fits jig-origin differences)",
+        );
+    }
     if let Some(sigma) = fig.sensor_sigma_mm.filter(|s| s.is_finite() && *s > 0.0) {
         // |(y, z)| of pure noise has mean about 1.25 sigma; the line marks sigma itself.
         let y = panel.y(sigma);
@@ -375,19 +434,41 @@ fn spectrum_panel(out: &mut String, fig: &Figure, top: f64) {
     };
     panel.frame(
         out,
-        "Singular values of the whitened Jacobian (columns scaled to unit norm)",
-        "singular value",
+        "singular values of the whitened Jacobian, largest first",
+        "singular value (unit-norm columns)",
     );
-    for (values, colour, label) in [(&before, BEFORE, "before"), (&after, AFTER, "after")] {
+    if before.is_empty() && after.is_empty() {
+        empty_note(
+            out,
+            top,
+            "this method gives no singular value spectrum (it has no measurement model)",
+        );
+    }
+    // The two spectra share most values: "before" is drawn as hollow circles left of each
+    // index and "after" as filled squares right of it, so both stay visible where they agree.
+    for (values, colour, label, dx) in [
+        (&before, BEFORE, "before", -0.12),
+        (&after, AFTER, "after", 0.12),
+    ] {
         let mut path = String::new();
         for (i, v) in values.iter().enumerate() {
-            let (x, y) = (panel.x(i as f64 + 1.0), panel.y(*v));
+            let (x, y) = (panel.x(i as f64 + 1.0 + dx), panel.y(*v));
             let _ = write!(path, "{}{x:.1},{y:.1} ", if i == 0 { "M" } else { "L" });
-            let _ = write!(
-                out,
-                r##"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="{colour}"><title>{label} #{}: {v:.3e}</title></circle>"##,
-                i + 1
-            );
+            if label == "before" {
+                let _ = write!(
+                    out,
+                    r##"<circle cx="{x:.1}" cy="{y:.1}" r="4.5" fill="white" stroke="{colour}" stroke-width="2"><title>{label} #{}: {v:.3e}</title></circle>"##,
+                    i + 1
+                );
+            } else {
+                let _ = write!(
+                    out,
+                    r##"<rect x="{:.1}" y="{:.1}" width="7" height="7" fill="{colour}"><title>{label} #{}: {v:.3e}</title></rect>"##,
+                    x - 3.5,
+                    y - 3.5,
+                    i + 1
+                );
+            }
         }
         if !path.is_empty() {
             let _ = write!(
@@ -413,9 +494,62 @@ fn spectrum_panel(out: &mut String, fig: &Figure, top: f64) {
     );
 }
 
+/// The header lines under the title: the SCP with its std, then the verdict and its reasons.
+fn header_lines(notes: &Annotations) -> Vec<(String, &'static str)> {
+    let mut lines = Vec::new();
+    if let Some(p) = &notes.scp {
+        let pm = |v: f64, s: Option<f64>, d: usize| match s {
+            Some(s) => format!("{v:.d$} \u{b1} {s:.d$}"),
+            None => format!("{v:.d$}"),
+        };
+        let s = notes.scp_std.as_ref();
+        lines.push((
+            format!(
+                "identified SCP t_flange_sensor (trans-rz-ry-rx): x {} y {} z {} mm",
+                pm(p.x, s.map(|s| s.x), 3),
+                pm(p.y, s.map(|s| s.y), 3),
+                pm(p.z, s.map(|s| s.z), 3)
+            ),
+            "#222",
+        ));
+        lines.push((
+            format!(
+                "rx {} ry {} rz {} deg{}",
+                pm(p.rx, s.map(|s| s.rx), 4),
+                pm(p.ry, s.map(|s| s.ry), 4),
+                pm(p.rz, s.map(|s| s.rz), 4),
+                if s.is_none() {
+                    " (no std: the method gives none)"
+                } else {
+                    ""
+                }
+            ),
+            "#222",
+        ));
+    }
+    match notes.verdict_pass {
+        Some(true) => lines.push(("verdict: pass".into(), PASS)),
+        Some(false) => {
+            lines.push(("verdict: fail".into(), FAIL));
+            for r in notes.verdict_reasons.iter().take(6) {
+                lines.push((format!("  \u{2022} {r}"), FAIL));
+            }
+        }
+        None => {}
+    }
+    lines
+}
+
 /// The whole picture as an SVG document.
 pub fn render(fig: &Figure) -> String {
-    let height = TOP + 3.0 * PANEL_HEIGHT + 2.0 * GAP + 40.0;
+    render_annotated(fig, &Annotations::default())
+}
+
+/// The picture with the SCP and the verdict written above the panels.
+pub fn render_annotated(fig: &Figure, notes: &Annotations) -> String {
+    let header = header_lines(notes);
+    let top = TOP + header.len() as f64 * HEADER_LINE;
+    let height = top + 3.0 * PANEL_HEIGHT + 2.0 * GAP + 75.0;
     let mut out = String::new();
     let _ = write!(
         out,
@@ -426,11 +560,24 @@ pub fn render(fig: &Figure) -> String {
 "##,
         escape(&fig.title)
     );
-    fig5_panel(&mut out, fig, TOP);
+    for (i, (line, colour)) in header.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            r##"<text x="{LEFT}" y="{:.1}" font-size="13" fill="{colour}"{}>{}</text>"##,
+            48.0 + i as f64 * HEADER_LINE,
+            if line.starts_with("verdict") {
+                r#" font-weight="bold""#
+            } else {
+                ""
+            },
+            escape(line)
+        );
+    }
+    fig5_panel(&mut out, fig, top);
     out.push('\n');
-    residual_panel(&mut out, fig, TOP + PANEL_HEIGHT + GAP);
+    residual_panel(&mut out, fig, top + PANEL_HEIGHT + GAP);
     out.push('\n');
-    spectrum_panel(&mut out, fig, TOP + 2.0 * (PANEL_HEIGHT + GAP));
+    spectrum_panel(&mut out, fig, top + 2.0 * (PANEL_HEIGHT + GAP));
     out.push_str("\n</svg>\n");
     out
 }
@@ -481,11 +628,19 @@ mod tests {
         // 7 + 7 Fig. 5 points, 7 x 5 residual bars, 5 + 3 singular values.
         assert_eq!(svg.matches("mm</title></circle>").count(), 14);
         assert_eq!(svg.matches("mm</title></line>").count(), 35);
-        assert_eq!(
-            svg.matches("</title></circle>").count() - 14,
-            8,
-            "singular values"
-        );
+        assert_eq!(svg.matches("</title></circle>").count() - 14, 5, "before");
+        assert_eq!(svg.matches("</title></rect>").count(), 3, "after");
+        // Every sample's id is on the axis.
+        for id in ["A-00", "A-06", "B-01"] {
+            assert!(
+                svg.contains(&format!(
+                    "rotate(-60)\" font-size=\"10\" text-anchor=\"end\">{id}<"
+                )),
+                "{id}"
+            );
+        }
+        assert!(svg.contains("jig distance deviation per sample (Fig. 5 of the seed paper)"));
+        assert!(!svg.contains("no residuals per string"));
         assert!(!svg.contains("NaN") && !svg.contains("inf"));
     }
 
@@ -494,6 +649,88 @@ mod tests {
         let svg = render(&Figure::default());
         assert!(svg.trim_end().ends_with("</svg>"));
         assert!(!svg.contains("NaN"));
+        // Every panel says why it is empty.
+        assert!(svg.contains("no sample has a jig pose"));
+        assert!(svg.contains("this method gives no residuals per string"));
+        assert!(svg.contains("this method gives no singular value spectrum"));
+    }
+
+    #[test]
+    fn the_scp_with_its_std_and_the_verdict_are_in_the_picture() {
+        let scp = Pose6 {
+            x: -17.2909,
+            y: -75.5592,
+            z: 116.8525,
+            rx: -1.4781,
+            ry: 1.6807,
+            rz: 22.5591,
+        };
+        let std = Pose6 {
+            x: 0.192,
+            y: 0.131,
+            z: 0.343,
+            rx: 0.0283,
+            ry: 0.0494,
+            rz: 0.0434,
+        };
+        let pass = render_annotated(
+            &figure(),
+            &Annotations {
+                scp: Some(scp),
+                scp_std: Some(std),
+                verdict_pass: Some(true),
+                verdict_reasons: vec![],
+            },
+        );
+        assert!(
+            pass.contains("x -17.291 \u{b1} 0.192"),
+            "std next to the value"
+        );
+        assert!(pass.contains("rz 22.5591 \u{b1} 0.0434 deg"));
+        assert!(pass.contains(&format!(
+            "fill=\"{PASS}\" font-weight=\"bold\">verdict: pass<"
+        )));
+        let fail = render_annotated(
+            &figure(),
+            &Annotations {
+                scp: Some(scp),
+                scp_std: None,
+                verdict_pass: Some(false),
+                verdict_reasons: vec!["method seed gives no uncertainty".into()],
+            },
+        );
+        assert!(fail.contains("verdict: fail"));
+        assert!(fail.contains("method seed gives no uncertainty"));
+        assert!(fail.contains("no std: the method gives none"));
+        // The panels move down to make room, so the header never overlaps a panel.
+        assert!(!render(&figure()).contains("verdict"));
+    }
+
+    #[test]
+    fn legends_sit_above_their_panel() {
+        let svg = render(&figure());
+        // Each legend box's top is above the top of the panel frame it belongs to.
+        let frames: Vec<f64> = svg
+            .match_indices(r##"fill="#fcfcfc""##)
+            .map(|(i, _)| {
+                let tag = &svg[svg[..i].rfind("<rect").unwrap()..i];
+                let y = tag.split("y=\"").nth(1).unwrap();
+                y[..y.find('"').unwrap()].parse().unwrap()
+            })
+            .collect();
+        let legends: Vec<f64> = svg
+            .match_indices(r##"fill-opacity="0.85""##)
+            .map(|(i, _)| {
+                let tag = &svg[svg[..i].rfind("<rect").unwrap()..i];
+                let y = tag.split("y=\"").nth(1).unwrap();
+                y[..y.find('"').unwrap()].parse().unwrap()
+            })
+            .collect();
+        assert_eq!(frames.len(), 3);
+        assert_eq!(legends.len(), 3);
+        for (f, l) in frames.iter().zip(&legends) {
+            assert!(l + 22.0 <= *f, "legend at {l} overlaps the panel at {f}");
+        }
     }
 
     #[test]

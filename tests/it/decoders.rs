@@ -319,12 +319,13 @@ fn corpus(dir: &str, target: &str) -> Vec<(PathBuf, Vec<u8>)> {
 #[test]
 fn the_fuzz_seeds_and_saved_crashes_pass_the_checks() {
     type Check = fn(&[u8]);
-    let targets: [(&str, Check); 5] = [
+    let targets: [(&str, Check); 6] = [
         ("robot_codec", checks::robot_codec),
         ("sensor_codec", checks::sensor_codec),
         ("operator_request", checks::operator_request),
         ("dataset", checks::dataset),
         ("config", checks::config),
+        ("export_source", checks::export_source),
     ];
     for (target, check) in targets {
         let seeds = corpus("seeds", target);

@@ -48,6 +48,22 @@ pub enum CandidateError {
     Settings(&'static str),
 }
 
+/// The field of view grown by the planning margins: what the sensor may still see when the
+/// true SCP differs from the nominal one by as much as the margins allow for. A pose the
+/// nominal model puts outside the real field of view, but inside this one, is near the edge:
+/// the nominal model cannot tell whether it sees the jig (the seed cell's documented poses
+/// C-02, C-04 and C-05 are such poses: the nominal model puts them 1.4 mm, 0.3 mm and 0.9 mm
+/// outside, the true sensor sees them 1.4 mm, 2.4 mm and 0.3 mm inside).
+pub fn grown_fov(fov: &SensorFov, margin_mm: f64, string_margin: f64) -> SensorFov {
+    SensorFov {
+        y_half_width_mm: fov.y_half_width_mm + margin_mm,
+        z_min_mm: (fov.z_min_mm - margin_mm).max(0.0),
+        z_max_mm: fov.z_max_mm + margin_mm,
+        min_incidence_sin: fov.min_incidence_sin,
+        string_end_margin: (fov.string_end_margin - string_margin).max(0.0),
+    }
+}
+
 /// The field of view shrunk by the planning margins.
 pub fn shrunk_fov(fov: &SensorFov, margin_mm: f64, string_margin: f64) -> SensorFov {
     SensorFov {

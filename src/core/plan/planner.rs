@@ -16,8 +16,8 @@
 //!    pose), and the prediction ([`super::predict`]) of the whole plan without any prior.
 
 use super::candidates::{
-    draw_candidates, order_for_short_travel, path_travel, predicted_view, CandidateError,
-    CandidateSettings,
+    draw_candidates, grown_fov, order_for_short_travel, path_travel, predicted_view,
+    CandidateError, CandidateSettings,
 };
 use super::design::{Block, Criterion, Design, DesignError, DesignSpace, ROWS};
 use super::predict::{predict, unknowns_for, PlanPrediction, PredictError};
@@ -197,8 +197,10 @@ pub struct PlannedPlacement {
     pub fixed: usize,
     /// Candidates drawn (0 when nothing was added).
     pub candidates: usize,
-    /// Whether the nominal model predicts each pose to see all five strings (real field of
-    /// view, no margin).
+    /// Whether the nominal model predicts each pose to see all five strings, within the
+    /// planning margins (`fov_margin_mm`, `string_margin`) outside the real field of view: the
+    /// nominal SCP is a few degrees off the true one, so a pose the nominal model puts just
+    /// outside may well be seen, and only a pose outside by more than that is predicted not to.
     pub visible: Vec<bool>,
     /// Largest-joint travel along the poses from the first, radians.
     pub travel_rad: f64,
@@ -513,6 +515,11 @@ impl Prepared {
             let start = r.fixed_rad.last().unwrap_or(&r.taught_rad);
             let mut poses = r.fixed_rad.clone();
             poses.extend(order_for_short_travel(start, chosen));
+            let could_see = grown_fov(
+                &req.fov,
+                req.options.fov_margin_mm,
+                req.options.string_margin,
+            );
             let visible = poses
                 .iter()
                 .map(|q| {
@@ -521,7 +528,7 @@ impl Prepared {
                         &t_flange_sensor,
                         &req.jig,
                         &r.t_base_jig,
-                        &req.fov,
+                        &could_see,
                         q,
                     )
                     .is_ok()

@@ -279,3 +279,32 @@ pub fn config(data: &[u8]) {
         }
     }
 }
+
+/// `protocol/export.md`: a solve report read by `scpcal export --dataset-result`; whatever it
+/// accepts, every format exports (finite numbers in, text out) or refuses with a named error.
+pub fn export_source(data: &[u8]) {
+    use scpcal::export::{export, source, ExportFormat, ExportInput, Provenance, TargetSettings};
+    match source::from_solve_report(data) {
+        Ok(cal) => {
+            let input = ExportInput {
+                t_flange_sensor: cal.t_flange_sensor,
+                tcp_offset_sensor_mm: Some([0.0, 0.0, 225.0]),
+                kinematic_changes: cal.kinematic_changes,
+                provenance: Provenance {
+                    source: "fuzz.json".into(),
+                    campaign: None,
+                    method: cal.method,
+                    t_flange_sensor_std: cal.t_flange_sensor_std,
+                },
+                target: TargetSettings::default(),
+            };
+            for format in ExportFormat::ALL {
+                match export(&input, format) {
+                    Ok(text) => assert!(!text.is_empty(), "{format}: empty export"),
+                    Err(e) => assert_error_text(&e, "export"),
+                }
+            }
+        }
+        Err(e) => assert_error_text(&e, "export source"),
+    }
+}
