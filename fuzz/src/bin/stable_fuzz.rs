@@ -18,7 +18,7 @@ mod checks;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-const TARGETS: [(&str, fn(&[u8])); 7] = [
+const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("simple_message", checks::simple_message),
     ("robot_codec", checks::robot_codec),
     ("sensor_codec", checks::sensor_codec),
@@ -26,6 +26,7 @@ const TARGETS: [(&str, fn(&[u8])); 7] = [
     ("dataset", checks::dataset),
     ("config", checks::config),
     ("ur_rtde", checks::ur_rtde),
+    ("export_source", checks::export_source),
 ];
 
 /// Largest input the mutator builds (the big formats' seeds are a few kB).
