@@ -19,12 +19,18 @@
 //!     seed's (`seed`) with its Fig. 5 evaluation (`evaluation`).
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
+//!   - [`core::visibility`]: how well one pose sees the jig: field-of-view margins, the sheet's
+//!     tilt against the strings, the quality gate's refusals under noise.
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
 //! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
+//!
+//! Beside the code: `protocol/` (every wire and file format, and `geometry.md`: the frames and
+//! the jig), `docs/integrator.md` (setting up a cell), `config/` (`scpcal.toml`, the example;
+//! `reference.toml`, every key with its default).
 pub mod cli;
 pub mod core;
 pub mod daemon;

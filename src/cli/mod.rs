@@ -5,6 +5,7 @@
 //! the BSD `sysexits` ones, so a service manager can tell "don't restart, the input is bad"
 //! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
 
+pub mod config;
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
@@ -15,6 +16,7 @@ pub mod plan;
 pub mod report;
 pub mod simulate;
 pub mod solve;
+pub mod visibility;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -57,6 +59,10 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Plan a configured campaign's poses and predict their accuracy, before anything moves.
     Plan(plan::PlanArgs),
+    /// Print the reference configuration (`--defaults`): every key with its default.
+    Config(config::ConfigArgs),
+    /// Whether each pose of a placement will see the jig, and which are at risk of refusal.
+    Visibility(visibility::VisibilityArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -76,6 +82,10 @@ pub enum CliError {
     Demo(#[from] demo::DemoError),
     #[error(transparent)]
     Plan(#[from] plan::PlanCliError),
+    #[error(transparent)]
+    Config(#[from] config::ConfigCliError),
+    #[error(transparent)]
+    Visibility(#[from] visibility::VisibilityError),
 }
 
 impl CliError {
@@ -88,6 +98,8 @@ impl CliError {
             CliError::MockCell(e) => e.exit_code(),
             CliError::Demo(e) => e.exit_code(),
             CliError::Plan(e) => e.exit_code(),
+            CliError::Config(e) => e.exit_code(),
+            CliError::Visibility(e) => e.exit_code(),
         }
     }
 }
@@ -111,5 +123,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::MockCell(args) => mock_cell::run(args, out).map_err(CliError::from),
         Command::Demo(args) => demo::run(args, out).map_err(CliError::from),
         Command::Plan(args) => plan::run(args, out).map_err(CliError::from),
+        Command::Config(args) => config::run(args, out).map_err(CliError::from),
+        Command::Visibility(args) => visibility::run(args, out).map_err(CliError::from),
     }
 }

@@ -16,3 +16,4 @@ pub mod pose;
 pub mod profile;
 pub mod robot;
 pub mod sim;
+pub mod visibility;

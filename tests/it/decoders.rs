@@ -108,7 +108,10 @@ pub mod examples {
     }
 
     pub fn config() -> Vec<Vec<u8>> {
-        vec![read_doc("config/scpcal.toml").into_bytes()]
+        vec![
+            read_doc("config/scpcal.toml").into_bytes(),
+            read_doc("config/reference.toml").into_bytes(),
+        ]
     }
 }
 

@@ -1,10 +1,12 @@
 //! The one integration-test binary; each module covers one area.
+mod config_reference;
 mod daemon_e2e;
 mod daemon_harness;
 mod dataset_doc;
 mod decoders;
 mod faults;
 mod five_point_sim;
+mod geometry_doc;
 mod hostile;
 mod live_daemon;
 mod ml_cli;
@@ -16,8 +18,12 @@ mod motion_safety;
 mod operator;
 mod plan;
 mod power_loss;
+mod robot_doc;
 mod robot_link;
+mod sensor_doc;
+mod sensor_drop;
 mod sensor_link;
 mod solve_cli;
 mod solve_report_doc;
 mod state_doc;
+mod visibility;

@@ -1,0 +1,180 @@
+//! How well one pose sees the jig: the margins its five crossings keep to the field of view,
+//! the tilt of the sheet against the strings on each front face, and how often the quality
+//! gate would refuse the view with sensor noise (above all as ambiguous).
+//!
+//! Why the tilt matters (see [`super::five_point`], "Where five points are weak"): on a face
+//! whose strings the sheet meets square (`θ = 0`), the tilt along that face is seen only to
+//! second order, through `|AB| = a / cos θ`; with noise the two signs of `θ` then give poses
+//! millimetres apart that fit equally well, and the gate refuses the view as ambiguous (or as
+//! too short when noise makes `|AB| < a`). The risk is estimated here by the gate itself, run on
+//! the predicted points with seeded noise, so it stays true whatever the gate's tolerances.
+
+use super::five_point::{
+    jig_pose_from_five_points, FivePointError, FivePointTolerances, Labelling,
+};
+use super::fov::SensorFov;
+use super::jig::{Crossing, FivePoints, Jig, StringId};
+use super::sim::gaussian;
+use rand::Rng;
+
+/// A view whose sheet is closer to square than this on both front faces (degrees) is in the
+/// ambiguous region. Chosen from the gate's behaviour on the default jig at 0.05 mm noise
+/// (docs/integrator.md gives the figures); [`NoiseRisk`] measures the risk of the actual view,
+/// which also catches the rarer weak views of a tilted sheet.
+pub const MIN_FACE_TILT_DEG: f64 = 7.5;
+
+/// How much room the five crossings leave inside the field of view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewMargins {
+    /// Smallest distance of a crossing from either end of its string, as a fraction of the
+    /// string's length (0.5: every string met at mid length).
+    pub end_margin: f64,
+    /// Largest `|y|` of a crossing, mm.
+    pub max_abs_y_mm: f64,
+    /// Nearest and farthest crossing depth, mm.
+    pub z_range_mm: [f64; 2],
+    /// Smallest sine of the angle between a string and the sheet.
+    pub min_incidence_sin: f64,
+}
+
+impl ViewMargins {
+    pub fn of(crossings: &[Crossing; 5]) -> Self {
+        let mut m = ViewMargins {
+            end_margin: f64::INFINITY,
+            max_abs_y_mm: 0.0,
+            z_range_mm: [f64::INFINITY, f64::NEG_INFINITY],
+            min_incidence_sin: f64::INFINITY,
+        };
+        for c in crossings {
+            m.end_margin = m.end_margin.min(c.fraction.min(1.0 - c.fraction));
+            m.max_abs_y_mm = m.max_abs_y_mm.max(c.yz_sensor.x.abs());
+            m.z_range_mm[0] = m.z_range_mm[0].min(c.yz_sensor.y);
+            m.z_range_mm[1] = m.z_range_mm[1].max(c.yz_sensor.y);
+            m.min_incidence_sin = m.min_incidence_sin.min(c.incidence_sin);
+        }
+        m
+    }
+
+    /// The tightest margin to `fov` in mm across the sheet and in depth (negative: outside).
+    pub fn fov_room_mm(&self, fov: &SensorFov) -> f64 {
+        (fov.y_half_width_mm - self.max_abs_y_mm)
+            .min(self.z_range_mm[0] - fov.z_min_mm)
+            .min(fov.z_max_mm - self.z_range_mm[1])
+    }
+}
+
+/// The tilt of the sheet against the strings on face AB and on face AC, degrees: the
+/// elevation `θ = acos(a / |A-end|)` of each face's line in the sheet (0: square to the
+/// strings). Unsigned: the five points alone do not tell its sign.
+pub fn face_tilts_deg(points: &FivePoints, side_mm: f64) -> [f64; 2] {
+    let a = points[StringId::A.index()];
+    [StringId::B, StringId::C].map(|end| {
+        let length = (points[end.index()] - a).norm();
+        (side_mm / length).clamp(-1.0, 1.0).acos().to_degrees()
+    })
+}
+
+/// What the quality gate makes of a view under sensor noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseRisk {
+    pub trials: usize,
+    /// Refused as ambiguous (two different jig poses fit about equally well).
+    pub ambiguous: usize,
+    /// Refused for any other reason (a face too short, the faces disagreeing, a poor fit).
+    pub other: usize,
+    /// The first reason of each kind, for the report.
+    pub first_ambiguous: Option<String>,
+    pub first_other: Option<String>,
+}
+
+impl NoiseRisk {
+    pub fn refused(&self) -> usize {
+        self.ambiguous + self.other
+    }
+}
+
+/// Runs the quality gate (the jig's pose from five points, with an unknown labelling as the
+/// daemon runs it) `trials` times on `points` plus Gaussian noise of `sigma_mm` per coordinate.
+pub fn noise_risk<R: Rng + ?Sized>(
+    jig: &Jig,
+    points: &FivePoints,
+    tolerances: &FivePointTolerances,
+    sigma_mm: f64,
+    trials: usize,
+    rng: &mut R,
+) -> NoiseRisk {
+    let mut risk = NoiseRisk {
+        trials,
+        ambiguous: 0,
+        other: 0,
+        first_ambiguous: None,
+        first_other: None,
+    };
+    for _ in 0..trials {
+        let mut noisy = *points;
+        for p in noisy.iter_mut() {
+            p.x += sigma_mm * gaussian(rng);
+            p.y += sigma_mm * gaussian(rng);
+        }
+        match jig_pose_from_five_points(jig, &noisy, Labelling::Unknown, tolerances) {
+            Ok(_) => {}
+            Err(e @ (FivePointError::Ambiguous { .. } | FivePointError::AmbiguousFit { .. })) => {
+                risk.ambiguous += 1;
+                risk.first_ambiguous.get_or_insert_with(|| e.to_string());
+            }
+            Err(e) => {
+                risk.other += 1;
+                risk.first_other.get_or_insert_with(|| e.to_string());
+            }
+        }
+    }
+    risk
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::pose::Pose6;
+    use rand::SeedableRng;
+
+    fn points_at(rx: f64, ry: f64, rz: f64) -> (Jig, [Crossing; 5], FivePoints) {
+        let jig = Jig::ideal(60.0, 80.0).unwrap();
+        let t_sensor_jig = Pose6 {
+            x: -40.0,
+            y: 0.0,
+            z: 200.0,
+            rx,
+            ry,
+            rz,
+        }
+        .to_isometry();
+        let crossings = jig.crossings(&t_sensor_jig).unwrap();
+        let points = crossings.map(|c| c.yz_sensor);
+        (jig, crossings, points)
+    }
+
+    #[test]
+    fn a_square_sheet_has_no_tilt_and_a_tilted_one_has() {
+        let (_, crossings, points) = points_at(0.0, 0.0, 0.0);
+        let tilts = face_tilts_deg(&points, 60.0);
+        assert!(tilts.iter().all(|t| t.abs() < 1e-6), "{tilts:?}");
+        let m = ViewMargins::of(&crossings);
+        assert!((m.end_margin - 0.5).abs() < 1e-12);
+        assert!((m.max_abs_y_mm - 30.0).abs() < 1e-9);
+        let (_, _, points) = points_at(3.0, 12.0, -8.0);
+        let tilts = face_tilts_deg(&points, 60.0);
+        assert!(tilts.iter().all(|t| *t > 5.0), "{tilts:?}");
+    }
+
+    #[test]
+    fn the_gate_refuses_a_square_view_and_keeps_a_tilted_one() {
+        let tol = FivePointTolerances::default();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (jig, _, square) = points_at(0.0, 0.5, 0.5);
+        let risk = noise_risk(&jig, &square, &tol, 0.05, 100, &mut rng);
+        assert!(risk.refused() > 10, "{risk:?}");
+        let (jig, _, tilted) = points_at(3.0, 12.0, -8.0);
+        let risk = noise_risk(&jig, &tilted, &tol, 0.05, 100, &mut rng);
+        assert_eq!(risk.refused(), 0, "{risk:?}");
+    }
+}
