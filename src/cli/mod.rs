@@ -5,6 +5,7 @@
 //! the BSD `sysexits` ones, so a service manager can tell "don't restart, the input is bad"
 //! (64, 65, 78; systemd's `RestartPreventExitStatus`) from a runtime failure (1).
 
+pub mod config;
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
@@ -17,6 +18,7 @@ pub mod plan;
 pub mod report;
 pub mod simulate;
 pub mod solve;
+pub mod visibility;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -65,6 +67,10 @@ pub enum Command {
     Completions(docs::CompletionsArgs),
     /// Print the man page scpcal(1) (roff).
     Man(docs::ManArgs),
+    /// Print the reference configuration (`--defaults`): every key with its default.
+    Config(config::ConfigArgs),
+    /// Whether each pose of a placement will see the jig, and which are at risk of refusal.
+    Visibility(visibility::VisibilityArgs),
 }
 
 /// A failed command, with the exit status it maps to.
@@ -88,6 +94,9 @@ pub enum CliError {
     Export(#[from] export::ExportCliError),
     #[error(transparent)]
     Docs(#[from] docs::DocsError),
+    Config(#[from] config::ConfigCliError),
+    #[error(transparent)]
+    Visibility(#[from] visibility::VisibilityError),
 }
 
 impl CliError {
@@ -102,6 +111,8 @@ impl CliError {
             CliError::Plan(e) => e.exit_code(),
             CliError::Export(e) => e.exit_code(),
             CliError::Docs(e) => e.exit_code(),
+            CliError::Config(e) => e.exit_code(),
+            CliError::Visibility(e) => e.exit_code(),
         }
     }
 }
@@ -128,5 +139,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Export(args) => export::run(args, out).map_err(CliError::from),
         Command::Completions(args) => docs::completions(args, out).map_err(CliError::from),
         Command::Man(args) => docs::man(args, out).map_err(CliError::from),
+        Command::Config(args) => config::run(args, out).map_err(CliError::from),
+        Command::Visibility(args) => visibility::run(args, out).map_err(CliError::from),
     }
 }

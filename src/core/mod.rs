@@ -20,3 +20,4 @@ pub mod pose;
 pub mod profile;
 pub mod robot;
 pub mod sim;
+pub mod visibility;
