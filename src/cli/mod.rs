@@ -94,6 +94,7 @@ pub enum CliError {
     Export(#[from] export::ExportCliError),
     #[error(transparent)]
     Docs(#[from] docs::DocsError),
+    #[error(transparent)]
     Config(#[from] config::ConfigCliError),
     #[error(transparent)]
     Visibility(#[from] visibility::VisibilityError),
