@@ -200,7 +200,19 @@ async fn run_fault(fault: UrFault) -> String {
             } else {
                 ""
             };
-            format!("paused: {}{stop} → resumed → done", short(fault))
+            let what = match fault {
+                // Where the drop lands decides which it is.
+                UrFault::LinkDropped if reason.contains("may or may not") => {
+                    "move unconfirmed (link lost)"
+                }
+                UrFault::LinkDropped => {
+                    assert!(reason.contains("lost"), "{}: {reason}", fault.name());
+                    "link lost"
+                }
+                _ => short(fault),
+            };
+            eprintln!("{}: {reason}", fault.name());
+            format!("paused: {what}{stop} → resumed → done")
         }
         other => panic!("{}: unexpected end {other:?}", fault.name()),
     };

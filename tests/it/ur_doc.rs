@@ -7,6 +7,7 @@ use scpcal::devices::robot::ur::rtde::{split_all, ClientPackage, ControllerPacka
 use scpcal::devices::robot::ur::script::{move_program, stop_program, JointMove};
 use scpcal::devices::robot::ur::state::{UrState, OUTPUT_VARIABLES};
 use scpcal::devices::robot::{LinkConfig, RobotLinkConfig};
+use std::f64::consts::{FRAC_PI_2, PI};
 
 const DOC: &str = include_str!("../../protocol/ur.md");
 
@@ -114,7 +115,7 @@ fn the_configuration_and_program_examples_are_what_the_code_reads_and_writes() {
     assert_eq!((ur.rtde_port, ur.script_port), (30004, 30002));
     let programs: Vec<String> = fenced("text").into_iter().map(|(_, b)| b).collect();
     let m = JointMove {
-        q_rad: vec![0.0, -1.5707963268, 1.0, 0.0, 0.5, -3.14159265359],
+        q_rad: vec![0.0, -FRAC_PI_2, 1.0, 0.0, 0.5, -PI],
         v_rad_s: 0.314159,
         a_rad_s2: 0.1396263,
     };

@@ -70,11 +70,12 @@ pub fn stop_program(a_rad_s2: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     #[test]
     fn programs_are_byte_exact() {
         let m = JointMove {
-            q_rad: vec![0.0, -1.5707963268, 1.0, 0.0, 0.5, -3.14159265359],
+            q_rad: vec![0.0, -FRAC_PI_2, 1.0, 0.0, 0.5, -PI],
             v_rad_s: 0.314159,
             a_rad_s2: 0.1396263,
         };
@@ -86,6 +87,6 @@ mod tests {
             stop_program(1.4),
             "def scpcal_stop():\n  stopj(1.400000)\nend\n"
         );
-        assert_eq!(m.as_written().q_rad[1], -1.57079633);
+        assert_eq!(format!("{:.9}", m.as_written().q_rad[1]), "-1.570796330");
     }
 }
