@@ -91,6 +91,28 @@ mod tests {
         assert!((p - expected).norm() < 1e-9, "{p} vs {expected}");
     }
 
+    /// `protocol/kinematics.md` states the planar example's result; it is what the code gives.
+    #[test]
+    fn the_documented_example_is_what_the_code_computes() {
+        let doc = include_str!("../../protocol/kinematics.md");
+        let calibration = CellCalibration {
+            robot: two_link(),
+            t_flange_sensor: Pose6 {
+                x: 0.0,
+                y: 0.0,
+                z: 50.0,
+                rx: 0.0,
+                ry: 0.0,
+                rz: 90.0,
+            }
+            .to_params(),
+        };
+        let q = [30f64.to_radians(), 20f64.to_radians()];
+        let p = point_in_base(&calibration, &q, &sheet_point(&Vector2::new(5.0, 7.0))).unwrap();
+        let stated = format!("= ({:.2}, {:.2}, {:.2}) mm", p.x, p.y, p.z);
+        assert!(doc.contains(&stated), "the doc should state {stated}");
+    }
+
     #[test]
     fn bad_readings_are_an_error_not_a_panic() {
         let calibration = CellCalibration {

@@ -67,4 +67,5 @@ impl fmt::Display for ParamId {
 pub mod ml;
 pub mod observability;
 pub mod prior;
+pub mod selection;
 pub mod validation;

@@ -7,11 +7,20 @@
 //!   D_s-optimal, on whitened Jacobian blocks with the jig poses marginalised.
 //! - [`predict`]: the predicted std of every identified parameter, the conditioning, what the
 //!   poses cannot determine, the target check.
+//! - [`viewpoints`]: whole-arm candidates, viewpoints around the jig reached by inverse
+//!   kinematics of the nominal model (every joint moves).
+//! - [`point_error`]: the predicted point error over a workspace (after the best rigid
+//!   alignment) of any campaign and model, MAP priors included.
+//! - [`whole_arm`]: the `scp-and-kinematics` design minimising it over viewpoint candidates,
+//!   and the campaign size that reaches a target.
 //! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection.
 pub mod candidates;
 pub mod design;
 pub mod planner;
+pub mod point_error;
 pub mod predict;
+pub mod viewpoints;
+pub mod whole_arm;
 
 pub use design::Criterion;
 pub use planner::{

@@ -1,0 +1,463 @@
+//! Does calibrating the arm pay? The realistic simulated cell of issue 15, judged as a scanning
+//! cell judges it: where points measured on poses NOT used to calibrate (three other jig places
+//! spread over the workspace) land in the base frame, RMS, after the single rigid motion that
+//! best aligns them with where they really are.
+//!
+//! The cell: every DH parameter off by a uniform draw of up to 0.05 degrees / 0.5 mm, joint
+//! noise 0.002 degrees, jig holes off by 0.05 mm (std per axis, so up to about 0.1 mm), sensor
+//! noise 0.05 mm; six calibration placements and three validation places spread over the
+//! workspace. The validation points are five points of the sheet at 20 whole-arm scan poses
+//! per validation place, without measurement noise (the figure is the calibration's error).
+//!
+//! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N)
+
+use nalgebra::Point3;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use scpcal::core::align::rigid_aligned_rms;
+use scpcal::core::data::{CalibrationData, Sample};
+use scpcal::core::identify::ml::{self, MlOptions, MlState};
+use scpcal::core::identify::prior::PriorOptions;
+use scpcal::core::identify::selection::{default_candidates, select_kinematics};
+use scpcal::core::identify::ParamId;
+use scpcal::core::plan::point_error::{ModelSpec, PointErrorModel, Workspace};
+use scpcal::core::plan::viewpoints::{draw_viewpoints, ViewpointContext, ViewpointRanges};
+use scpcal::core::plan::whole_arm::{design, full_model};
+use scpcal::core::point::{point_in_base, CellCalibration};
+use scpcal::core::pose::{Iso3, Pose6};
+use scpcal::core::robot::{DhJointDeg, RobotModel};
+use scpcal::core::sim::{PlacementConfig, SimCell, SimConfig};
+
+const CALIBRATION: usize = 6;
+const VALIDATION_POSES: usize = 20;
+const JIG_SIGMA_MM: f64 = 0.05;
+/// A kinematic model must predict the held-out placements this much better than SCP only.
+const MIN_GAIN: f64 = scpcal::core::identify::selection::DEFAULT_MIN_RELATIVE_GAIN;
+const MAX_ANGLE_ERROR_DEG: f64 = 0.05;
+const MAX_LENGTH_ERROR_MM: f64 = 0.5;
+
+fn taught(name: &str, q: [f64; 6]) -> PlacementConfig {
+    PlacementConfig {
+        name: name.to_string(),
+        taught_joints_deg: q.to_vec(),
+        t_sensor_jig_at_taught: Pose6 {
+            x: -40.0,
+            y: 0.0,
+            z: 200.0,
+            rx: 3.0,
+            ry: 12.0,
+            rz: -8.0,
+        },
+    }
+}
+
+fn realistic_cell(seed: u64) -> SimCell {
+    let mut rng = StdRng::seed_from_u64(seed ^ 0xd11e);
+    let mut config = SimConfig {
+        seed,
+        jig_manufacturing_sigma_mm: JIG_SIGMA_MM,
+        ..SimConfig::default()
+    };
+    let mut u = |max: f64| rng.random_range(-max..=max);
+    config.robot_errors = (0..6)
+        .map(|_| DhJointDeg {
+            theta_offset: u(MAX_ANGLE_ERROR_DEG),
+            d: u(MAX_LENGTH_ERROR_MM),
+            a: u(MAX_LENGTH_ERROR_MM),
+            alpha: u(MAX_ANGLE_ERROR_DEG),
+        })
+        .collect();
+    config.placements = vec![
+        taught("C1", [-45.0, 5.0, -5.0, 0.0, -60.0, 0.0]),
+        taught("C2", [-15.0, 20.0, 5.0, 10.0, -70.0, 30.0]),
+        taught("C3", [15.0, 0.0, 10.0, -15.0, -50.0, -20.0]),
+        taught("C4", [45.0, 15.0, -10.0, 5.0, -65.0, 10.0]),
+        taught("C5", [-30.0, 30.0, 15.0, -10.0, -55.0, -30.0]),
+        taught("C6", [30.0, -5.0, 0.0, 15.0, -75.0, 20.0]),
+        taught("V1", [-60.0, 10.0, 0.0, 0.0, -60.0, 0.0]),
+        taught("V2", [0.0, 25.0, -10.0, 5.0, -60.0, 15.0]),
+        taught("V3", [60.0, 5.0, 10.0, -5.0, -65.0, -10.0]),
+    ];
+    SimCell::new(&config).expect("the bench cell is valid")
+}
+
+/// Everything one cell's scenarios share.
+struct Bench {
+    cell: SimCell,
+    /// Whole-arm viewpoint candidates per calibration placement (nominal IK), radians.
+    candidates: Vec<Vec<Vec<f64>>>,
+    /// Validation scan poses (readings = actual), and the sheet points measured at each.
+    validation: Vec<Vec<f64>>,
+    points_in_sensor: Vec<Point3<f64>>,
+}
+
+fn viewpoints(
+    cell: &SimCell,
+    p: usize,
+    count: usize,
+    seed: u64,
+    limits: &(Vec<f64>, Vec<f64>),
+) -> Vec<Vec<f64>> {
+    let t_flange_sensor = cell.t_flange_sensor_nominal.to_isometry();
+    let pl = &cell.truth.placements[p];
+    let ctx = ViewpointContext {
+        robot: &cell.robot_nominal,
+        t_flange_sensor: &t_flange_sensor,
+        jig: &cell.jig_nominal,
+        t_base_jig: &pl.t_base_jig,
+        fov: &cell.fov,
+        taught_rad: &pl.taught_joints_rad,
+        joint_min_rad: &limits.0,
+        joint_max_rad: &limits.1,
+        fov_margin_mm: 5.0,
+        string_margin: 0.05,
+    };
+    let mut rng = StdRng::seed_from_u64(seed);
+    draw_viewpoints(
+        &ctx,
+        &ViewpointRanges::default(),
+        count,
+        1,
+        50 * count,
+        &mut rng,
+    )
+    .expect("viewpoints around the jig")
+    .into_iter()
+    .map(|v| v.joints_rad)
+    .collect()
+}
+
+impl Bench {
+    fn new(seed: u64) -> Bench {
+        let cell = realistic_cell(seed);
+        let limits = (vec![-170f64.to_radians(); 6], vec![170f64.to_radians(); 6]);
+        let candidates = (0..CALIBRATION)
+            .map(|p| viewpoints(&cell, p, 60, seed * 100 + p as u64, &limits))
+            .collect();
+        let validation = (CALIBRATION..CALIBRATION + 3)
+            .flat_map(|p| {
+                viewpoints(
+                    &cell,
+                    p,
+                    VALIDATION_POSES,
+                    seed * 100 + 50 + p as u64,
+                    &limits,
+                )
+            })
+            .collect();
+        let points_in_sensor = [
+            (-25.0, 200.0),
+            (0.0, 200.0),
+            (25.0, 200.0),
+            (-25.0, 240.0),
+            (25.0, 160.0),
+        ]
+        .iter()
+        .map(|(y, z)| Point3::new(0.0, *y, *z))
+        .collect();
+        Bench {
+            cell,
+            candidates,
+            validation,
+            points_in_sensor,
+        }
+    }
+
+    /// Measures configurations (actual joints) per calibration placement with noise; poses the
+    /// true sensor cannot use (a string out of view) are skipped as a real campaign would.
+    fn dataset(&self, poses: &[Vec<Vec<f64>>], seed: u64) -> CalibrationData {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut samples = Vec::new();
+        for (p, qs) in poses.iter().enumerate() {
+            for (k, q) in qs.iter().enumerate() {
+                if let Some(points) = self.cell.measure(p, q, &mut rng) {
+                    samples.push(Sample {
+                        id: format!("{}-{:02}", self.cell.truth.placements[p].name, k + 1),
+                        placement: p,
+                        joints_rad: self.cell.read_joints(q, &mut rng),
+                        points,
+                    });
+                }
+            }
+        }
+        CalibrationData {
+            robot_nominal: self.cell.robot_nominal.clone(),
+            jig: self.cell.jig_nominal.clone(),
+            t_flange_sensor_nominal: self.cell.t_flange_sensor_nominal,
+            placements: self.cell.truth.placements[..poses.len()]
+                .iter()
+                .map(|p| p.name.clone())
+                .collect(),
+            samples,
+        }
+    }
+
+    /// The held-out rigid-aligned point error of a calibration, mm.
+    fn held_out_mm(
+        &self,
+        robot: &RobotModel,
+        t_flange_sensor: &scpcal::core::pose::PoseParams,
+    ) -> f64 {
+        let cal = CellCalibration {
+            robot: robot.clone(),
+            t_flange_sensor: *t_flange_sensor,
+        };
+        let truth = CellCalibration {
+            robot: self.cell.truth.robot.clone(),
+            t_flange_sensor: self.cell.truth.t_flange_sensor,
+        };
+        let mut got = Vec::new();
+        let mut want = Vec::new();
+        for q in &self.validation {
+            for p in &self.points_in_sensor {
+                got.push(point_in_base(&cal, q, p).expect("valid readings"));
+                want.push(point_in_base(&truth, q, p).expect("valid readings"));
+            }
+        }
+        rigid_aligned_rms(&got, &want).expect("enough points")
+    }
+
+    fn solved_mm(&self, data: &CalibrationData, opts: &MlOptions) -> f64 {
+        match ml::solve(data, opts) {
+            Ok(sol) => self.held_out_mm(&sol.state.robot, &sol.state.t_flange_sensor),
+            Err(e) => {
+                eprintln!("  solve failed: {e}");
+                f64::NAN
+            }
+        }
+    }
+
+    fn workspace(&self) -> Workspace {
+        Workspace {
+            configs_rad: self.validation.clone(),
+            points_in_sensor: self
+                .points_in_sensor
+                .iter()
+                .map(|p| [p.x, p.y, p.z])
+                .collect(),
+        }
+    }
+
+    fn nominal_state(&self, placements: usize) -> MlState {
+        MlState::new(
+            self.cell.robot_nominal.clone(),
+            self.cell.t_flange_sensor_nominal,
+            self.cell.jig_nominal.clone(),
+            self.cell.truth.placements[..placements]
+                .iter()
+                .map(|p| p.t_base_jig)
+                .collect::<Vec<Iso3>>(),
+        )
+    }
+}
+
+/// The priors are the cell's tolerances: a uniform error of up to 0.05 degrees / 0.5 mm has a
+/// standard deviation of that over the square root of three; the jig's holes are Gaussian.
+fn priors() -> PriorOptions {
+    PriorOptions {
+        angle_std_deg: MAX_ANGLE_ERROR_DEG / 3f64.sqrt(),
+        length_std_mm: MAX_LENGTH_ERROR_MM / 3f64.sqrt(),
+        jig_hole_std_mm: Some(JIG_SIGMA_MM),
+        ..PriorOptions::default()
+    }
+}
+
+fn scp_only() -> MlOptions {
+    MlOptions::default()
+}
+
+fn map_all(robot: &RobotModel, jig: bool) -> MlOptions {
+    let mut opts = MlOptions {
+        priors: Some(priors()),
+        estimate_jig_geometry: jig,
+        ..MlOptions::default()
+    };
+    opts.params
+        .extend(robot.all_params().into_iter().map(ParamId::Kin));
+    opts
+}
+
+/// SCP only, MAP with every DH parameter, and the model selection's choice: (scp, map, chosen,
+/// chosen name).
+fn three_ways(b: &Bench, data: &CalibrationData, jig: bool) -> (f64, f64, f64, String) {
+    let robot = &b.cell.robot_nominal;
+    let scp = b.solved_mm(
+        data,
+        &MlOptions {
+            estimate_jig_geometry: jig,
+            ..scp_only()
+        },
+    );
+    let map = b.solved_mm(data, &map_all(robot, jig));
+    let base = MlOptions {
+        priors: Some(priors()),
+        estimate_jig_geometry: jig,
+        ..MlOptions::default()
+    };
+    let (chosen, name) = match select_kinematics(data, &base, &default_candidates(robot), MIN_GAIN)
+    {
+        Ok(sel) => {
+            let scores: Vec<String> = sel
+                .scores
+                .iter()
+                .map(|s| format!("{} {:.4}", s.name, s.held_out_rms_mm.unwrap_or(f64::NAN)))
+                .collect();
+            println!(
+                "  held-out (leave one placement out) RMS, mm: {}",
+                scores.join(", ")
+            );
+            let c = sel.chosen();
+            let mut opts = base.clone();
+            opts.params
+                .extend(c.kinematics.iter().map(|k| ParamId::Kin(*k)));
+            (b.solved_mm(data, &opts), c.name.clone())
+        }
+        Err(e) => {
+            eprintln!("  model selection failed: {e}");
+            (f64::NAN, "-".into())
+        }
+    };
+    (scp, map, chosen, name)
+}
+
+fn main() {
+    let cells: u64 = std::env::args()
+        .skip_while(|a| a != "--cells")
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    let mut planned_measured = Vec::new();
+    let mut planned_predicted = Vec::new();
+    let mut worse_than_scp = 0;
+    for seed in 1..=cells {
+        let b = Bench::new(seed);
+        println!("== cell {seed} ==");
+        let true_scp = b.held_out_mm(&b.cell.robot_nominal, &b.cell.truth.t_flange_sensor);
+        println!("nominal robot with the TRUE SCP:                 {true_scp:.3} mm");
+
+        // The seed's 21 wrist-only poses (3 placements x 7).
+        let mut rng = StdRng::seed_from_u64(seed * 7);
+        let wrist: Vec<Vec<Vec<f64>>> = (0..3)
+            .map(|p| b.cell.poses_around(p, 7, &mut rng).expect("wrist poses"))
+            .collect();
+        let data = b.dataset(&wrist, seed * 11);
+        let (scp, map, chosen, name) = three_ways(&b, &data, false);
+        println!("seed's 21 wrist poses:  SCP only {scp:.3} | MAP all DH {map:.3} | selected ({name}) {chosen:.3} mm");
+        if chosen > scp * (1.0 + 1e-9) {
+            worse_than_scp += 1;
+        }
+
+        // Random whole-arm viewpoints, 3 x 15.
+        let random3: Vec<Vec<Vec<f64>>> = (0..3)
+            .map(|p| {
+                let mut v = vec![b.cell.truth.placements[p].taught_joints_rad.clone()];
+                v.extend(b.candidates[p].iter().take(14).cloned());
+                v
+            })
+            .collect();
+        let data = b.dataset(&random3, seed * 13);
+        let (scp, map, chosen, name) = three_ways(&b, &data, true);
+        println!("whole-arm random 3x15:  SCP only {scp:.3} | MAP all DH {map:.3} | selected ({name}) {chosen:.3} mm");
+        if chosen > scp * (1.0 + 1e-9) {
+            worse_than_scp += 1;
+        }
+
+        // Planned whole-arm campaign, 6 x 15, jig estimated.
+        let state = b.nominal_state(CALIBRATION);
+        let names: Vec<String> = b.cell.truth.placements[..CALIBRATION]
+            .iter()
+            .map(|p| p.name.clone())
+            .collect();
+        let model = PointErrorModel::new(
+            &state,
+            &names,
+            ml::NoiseModel::default(),
+            &priors(),
+            &b.workspace(),
+        )
+        .expect("prediction model");
+        let spec = full_model(&model, true);
+        let fixed: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
+            .map(|p| vec![b.cell.truth.placements[p].taught_joints_rad.clone()])
+            .collect();
+        let d = design(&model, &spec, &fixed, &b.candidates, 15).expect("design");
+        let planned: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
+            .map(|p| {
+                let mut v = fixed[p].clone();
+                v.extend(d.chosen[p].iter().map(|&i| b.candidates[p][i].clone()));
+                v
+            })
+            .collect();
+        let predicted = d
+            .curve
+            .iter()
+            .find(|c| c.placements == CALIBRATION && c.poses_per_placement == 15)
+            .map(|c| c.predicted_mm)
+            .unwrap_or(f64::NAN);
+        let configs: Vec<(usize, Vec<f64>)> = planned
+            .iter()
+            .enumerate()
+            .flat_map(|(p, qs)| qs.iter().map(move |q| (p, q.clone())))
+            .collect();
+        let a = model.information(&configs).expect("information");
+        let used = vec![true; CALIBRATION];
+        let scp_spec = ModelSpec {
+            params: ParamId::SENSOR_ALL.to_vec(),
+            estimate_jig_geometry: true,
+        };
+        let predicted_scp = model
+            .predicted_rms_mm(&a, &scp_spec, &used)
+            .unwrap_or(f64::NAN);
+        let data = b.dataset(&planned, seed * 17);
+        let (scp, map, chosen, name) = three_ways(&b, &data, true);
+        println!(
+            "whole-arm planned 6x15 ({} samples): SCP only {scp:.3} (predicted {predicted_scp:.3}) | MAP all DH + jig {map:.3} (predicted {predicted:.3}) | selected ({name}) {chosen:.3} mm",
+            data.samples.len()
+        );
+        if chosen > scp * (1.0 + 1e-9) {
+            worse_than_scp += 1;
+        }
+        planned_measured.push(map);
+        planned_predicted.push(predicted);
+        if let Some(c) = d.needed_for(0.10) {
+            println!(
+                "plan: {} placements x {} poses predicted to reach 0.10 mm ({:.3} mm)",
+                c.placements, c.poses_per_placement, c.predicted_mm
+            );
+        } else {
+            println!("plan: no campaign up to 6 x 15 is predicted to reach 0.10 mm");
+        }
+
+        // As the number of poses grows: random whole-arm viewpoints, 6 placements.
+        print!("growth, random whole-arm 6 x k, MAP all DH + jig (measured/predicted mm):");
+        for k in [5usize, 10, 15, 25, 40] {
+            let poses: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
+                .map(|p| {
+                    let mut v = fixed[p].clone();
+                    v.extend(b.candidates[p].iter().take(k - 1).cloned());
+                    v
+                })
+                .collect();
+            let data = b.dataset(&poses, seed * 19 + k as u64);
+            let measured = b.solved_mm(&data, &map_all(&b.cell.robot_nominal, true));
+            let configs: Vec<(usize, Vec<f64>)> = poses
+                .iter()
+                .enumerate()
+                .flat_map(|(p, qs)| qs.iter().map(move |q| (p, q.clone())))
+                .collect();
+            let a = model.information(&configs).expect("information");
+            let pred = model.predicted_rms_mm(&a, &spec, &used).unwrap_or(f64::NAN);
+            print!("  k={k}: {measured:.3}/{pred:.3}");
+        }
+        println!();
+    }
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let m = rms(&planned_measured);
+    let p = rms(&planned_predicted);
+    println!("== summary over {cells} cells ==");
+    println!(
+        "planned 6x15, MAP all DH + jig: measured RMS {m:.3} mm, predicted {p:.3} mm ({:+.0} %)",
+        100.0 * (p - m) / m
+    );
+    println!("scenarios where the selected model was worse than SCP only: {worse_than_scp}");
+}
