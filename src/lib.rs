@@ -19,6 +19,17 @@
 //!     seed's (`seed`) with its Fig. 5 evaluation (`evaluation`).
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
+//!   - [`core::lsq`]: the one damped least-squares kernel (five-point refinement, ML/MAP
+//!     estimator, inverse kinematics).
+//!   - [`core::ik`]: numerical inverse kinematics of the nominal model within joint limits.
+//!   - [`core::point`]: `point_in_base`, where a measured point lands given a calibration
+//!     (`protocol/kinematics.md`).
+//!   - [`core::align`]: the best rigid alignment of two point sets (the held-out point error).
+//!   - [`core::identify::prior`] and [`core::identify::selection`]: MAP priors per kinematic
+//!     parameter; choosing the kinematic model on held-out placements.
+//!   - [`core::plan`]: pose planning, including whole-arm viewpoints (`viewpoints`), the
+//!     predicted point error over a workspace (`point_error`) and the design minimising it
+//!     (`whole_arm`).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
