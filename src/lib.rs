@@ -21,6 +21,17 @@
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //!   - [`core::visibility`]: how well one pose sees the jig: field-of-view margins, the sheet's
 //!     tilt against the strings, the quality gate's refusals under noise.
+//!   - [`core::lsq`]: the one damped least-squares kernel (five-point refinement, ML/MAP
+//!     estimator, inverse kinematics).
+//!   - [`core::ik`]: numerical inverse kinematics of the nominal model within joint limits.
+//!   - [`core::point`]: `point_in_base`, where a measured point lands given a calibration
+//!     (`protocol/kinematics.md`).
+//!   - [`core::align`]: the best rigid alignment of two point sets (the held-out point error).
+//!   - [`core::identify::prior`] and [`core::identify::selection`]: MAP priors per kinematic
+//!     parameter; choosing the kinematic model on held-out placements.
+//!   - [`core::plan`]: pose planning, including whole-arm viewpoints (`viewpoints`), the
+//!     predicted point error over a workspace (`point_error`) and the design minimising it
+//!     (`whole_arm`).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
 //!   pure functions of the identified `t_flange_sensor`.
