@@ -22,7 +22,12 @@
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
-//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
+//!   - [`devices::sensor::genicam`]: GenICam 3D profilers over GigE Vision
+//!     (`protocol/genicam.md`): pure payload decoders; the libaravis link with the cargo
+//!     feature `genicam`.
+//! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo;
+//!   [`mock::genicam`]: aravis's GigE Vision device emulator as a 3D profiler (feature
+//!   `genicam`).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
 //! - [`cli`]: the commands behind `src/main.rs`.
 pub mod cli;

@@ -37,6 +37,60 @@ pub struct DemoArgs {
     /// Print the final result as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The sensor link: `tcp` (protocol/sensor.md to the built-in mock) or `genicam` (GigE
+    /// Vision on 127.0.0.1 to aravis's device emulator; needs the cargo feature `genicam`).
+    #[arg(long, value_enum, default_value_t = DemoSensor::Tcp)]
+    pub sensor: DemoSensor,
+}
+
+/// Which sensor link the demo's daemon uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DemoSensor {
+    Tcp,
+    Genicam,
+}
+
+/// The GenICam emulator for `--sensor genicam`, serving the cell's profiles; `None` for TCP.
+#[cfg(feature = "genicam")]
+fn genicam_peer(
+    cell: &MockCell,
+    cell_config: &MockCellConfig,
+    args: &DemoArgs,
+    raw: &mut RawConfig,
+) -> Result<Option<crate::mock::genicam::GenicamPeer>, DemoError> {
+    use crate::devices::sensor::SensorKind;
+    use crate::mock::genicam::{GenicamPeer, GenicamPeerConfig};
+    if args.sensor != DemoSensor::Genicam {
+        return Ok(None);
+    }
+    let peer = GenicamPeer::start(
+        cell.crossing_source(),
+        &GenicamPeerConfig {
+            style: cell_config.sensor.style.clone(),
+            seed: cell_config.sensor.seed,
+            ..GenicamPeerConfig::default()
+        },
+    )
+    .map_err(err)?;
+    raw.links.sensor.kind = SensorKind::Genicam;
+    raw.links.sensor.address = "ip:127.0.0.1".into();
+    raw.links.sensor.genicam = Some(Default::default());
+    Ok(Some(peer))
+}
+
+#[cfg(not(feature = "genicam"))]
+fn genicam_peer(
+    _: &MockCell,
+    _: &MockCellConfig,
+    args: &DemoArgs,
+    _: &mut RawConfig,
+) -> Result<Option<()>, DemoError> {
+    match args.sensor {
+        DemoSensor::Tcp => Ok(None),
+        DemoSensor::Genicam => Err(err(
+            "--sensor genicam needs a build with the cargo feature `genicam` (install libaravis-dev libusb-1.0-0-dev pkg-config, then `cargo build --release --features genicam`)",
+        )),
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -77,6 +131,8 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         address: cell.robot_addr().to_string(),
     };
     raw.links.sensor.address = cell.sensor_addr().to_string();
+    // Dropped after the daemon, at the end of this function.
+    let _genicam = genicam_peer(&cell, &cell_config, args, &mut raw)?;
     raw.state.directory = state_dir.clone();
     raw.operator = OperatorConfig::default();
     raw.sim = Some(cell_config.sim.clone());
@@ -95,7 +151,10 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         out,
         "simulated cell: robot {} sensor {}; daemon operator port {}; state {}",
         cell.robot_addr(),
-        cell.sensor_addr(),
+        match args.sensor {
+            DemoSensor::Tcp => cell.sensor_addr().to_string(),
+            DemoSensor::Genicam => "GigE Vision 127.0.0.1 (aravis emulator)".to_string(),
+        },
         operator_addr,
         state_dir.display()
     )

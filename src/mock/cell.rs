@@ -221,6 +221,24 @@ impl MockCell {
         ok
     }
 
+    /// What the sensor sees now (the jig's crossings at the robot's current true pose), for
+    /// another sensor peer than the built-in one (the GenICam emulator).
+    pub fn crossing_source(&self) -> CrossingSource {
+        let (world, robot, placement) = (
+            self.world.clone(),
+            self.robot.clone(),
+            self.placement.clone(),
+        );
+        Arc::new(move || {
+            let q: Vec<f64> = robot
+                .actual_joints_deg()
+                .iter()
+                .map(|v| v.to_radians())
+                .collect();
+            world.true_crossings(placement.load(Ordering::SeqCst), &q)
+        })
+    }
+
     /// The ground truth a calibration should find.
     pub fn truth(&self) -> TruthFile {
         self.world.truth_file()

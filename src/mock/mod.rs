@@ -2,5 +2,6 @@
 //! scriptable faults. Tests and the demo cell talk to them over real sockets or a
 //! pseudo-terminal; nothing in the product calls into a mock directly.
 pub mod cell;
+pub mod genicam;
 pub mod robot;
 pub mod sensor;

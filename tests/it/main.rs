@@ -5,6 +5,8 @@ mod dataset_doc;
 mod decoders;
 mod faults;
 mod five_point_sim;
+mod genicam_link;
+mod genicam_payload;
 mod hostile;
 mod live_daemon;
 mod ml_cli;

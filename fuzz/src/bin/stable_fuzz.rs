@@ -18,12 +18,13 @@ mod checks;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-const TARGETS: [(&str, fn(&[u8])); 5] = [
+const TARGETS: [(&str, fn(&[u8])); 6] = [
     ("robot_codec", checks::robot_codec),
     ("sensor_codec", checks::sensor_codec),
     ("operator_request", checks::operator_request),
     ("dataset", checks::dataset),
     ("config", checks::config),
+    ("genicam_payload", checks::genicam_payload),
 ];
 
 /// Largest input the mutator builds (the big formats' seeds are a few kB).

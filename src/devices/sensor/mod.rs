@@ -4,12 +4,15 @@
 //!   CRC, resynchronising on loss of sync).
 //! - [`client`]: [`TcpLineSensor`], a [`LineSensor`] over that protocol with timeouts, retries,
 //!   frame-counter checks and reconnection.
+//! - [`genicam`]: GenICam 3D profilers over GigE Vision (`protocol/genicam.md`); the pure
+//!   payload decoders always, the link itself with the cargo feature `genicam`.
 //!
 //! The campaign engine sees only [`LineSensor`]; the profile becomes five string points in the
 //! pure core ([`crate::core::profile`]).
 
 pub mod client;
 pub mod codec;
+pub mod genicam;
 
 pub use client::TcpLineSensor;
 
@@ -53,7 +56,27 @@ impl LineSensor for Box<dyn LineSensor> {
 /// The sensor link a configuration names, boxed so the daemon holds one type whichever
 /// protocol it speaks; does not connect yet. Each sensor protocol adds its arm here.
 pub fn open(config: &SensorLinkConfig) -> Result<Box<dyn LineSensor>, SensorError> {
-    Ok(Box::new(TcpLineSensor::new(config.clone())?))
+    match config.kind {
+        SensorKind::Tcp => Ok(Box::new(TcpLineSensor::new(config.clone())?)),
+        #[cfg(feature = "genicam")]
+        SensorKind::Genicam => Ok(Box::new(genicam::GenicamLineSensor::new(config.clone())?)),
+        #[cfg(not(feature = "genicam"))]
+        SensorKind::Genicam => Err(SensorError::NotBuiltIn {
+            kind: "genicam",
+            how: "install libaravis-dev libusb-1.0-0-dev pkg-config, then build with `cargo build --release --features genicam`",
+        }),
+    }
+}
+
+/// Which protocol the sensor link speaks (`[links.sensor] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorKind {
+    /// `protocol/sensor.md` over TCP (our bridge, the mock).
+    #[default]
+    Tcp,
+    /// A GenICam 3D profiler over GigE Vision (`protocol/genicam.md`; cargo feature `genicam`).
+    Genicam,
 }
 
 /// One measurement, as the configured [`SensorMode`] asks for it.
@@ -107,6 +130,9 @@ pub struct LinkStats {
     pub link_losses: u64,
     /// Connections opened after the first.
     pub reconnects: u64,
+    /// GenICam buffers that were not a measurement: incomplete (lost packets), of the wrong
+    /// size or pixel format, or undecodable.
+    pub rejected_buffers: u64,
     /// The decoder's counters, summed over all connections.
     pub codec: codec::CodecStats,
 }
@@ -142,7 +168,11 @@ impl SensorMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorLinkConfig {
-    /// `host:port` of the sensor or its bridge.
+    /// The protocol; `tcp` when absent.
+    #[serde(default)]
+    pub kind: SensorKind,
+    /// `host:port` of the sensor or its bridge; for `kind = "genicam"` the device:
+    /// `serial:<serial>`, `user-id:<DeviceUserID>` or `ip:<a.b.c.d>`.
     pub address: String,
     #[serde(default)]
     pub mode: SensorMode,
@@ -160,6 +190,9 @@ pub struct SensorLinkConfig {
     pub ping_timeout_ms: u64,
     #[serde(default)]
     pub reconnect: ReconnectBackoff,
+    /// `kind = "genicam"` only: the device settings (defaults when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub genicam: Option<genicam::GenicamConfig>,
 }
 
 fn default_connect_timeout_ms() -> u64 {
@@ -209,8 +242,8 @@ impl ReconnectBackoff {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("sensor link config: `{field}` {reason}")]
 pub struct SensorConfigError {
-    pub field: &'static str,
-    pub reason: &'static str,
+    pub field: String,
+    pub reason: String,
 }
 
 /// The longest timeout or backoff the link accepts (10 minutes): a typo, not a wish.
@@ -220,6 +253,8 @@ impl SensorLinkConfig {
     /// A configuration with the defaults for everything but the address.
     pub fn new(address: impl Into<String>) -> Self {
         SensorLinkConfig {
+            kind: SensorKind::Tcp,
+            genicam: None,
             address: address.into(),
             mode: SensorMode::default(),
             connect_timeout_ms: default_connect_timeout_ms(),
@@ -232,9 +267,34 @@ impl SensorLinkConfig {
 
     /// Check the cross-field rules serde cannot.
     pub fn validate(&self) -> Result<(), SensorConfigError> {
-        let err = |field, reason| Err(SensorConfigError { field, reason });
+        let err = |field: &str, reason: &str| {
+            Err(SensorConfigError {
+                field: field.into(),
+                reason: reason.into(),
+            })
+        };
         if self.address.trim().is_empty() || self.address.len() > 255 {
             return err("address", "must be host:port, at most 255 characters");
+        }
+        match self.kind {
+            SensorKind::Tcp if self.genicam.is_some() => {
+                return err("genicam", "is for kind = \"genicam\" only");
+            }
+            SensorKind::Tcp => {}
+            SensorKind::Genicam => {
+                if let Err(reason) = genicam::DeviceSelector::parse(&self.address) {
+                    return err("address", reason);
+                }
+                if self.mode != SensorMode::Profile {
+                    return err("mode", "must be \"profile\" for kind = \"genicam\": a GenICam profiler sends profiles");
+                }
+                if let Err(e) = self.genicam.clone().unwrap_or_default().validate() {
+                    return Err(SensorConfigError {
+                        field: format!("genicam.{}", e.field),
+                        reason: e.reason,
+                    });
+                }
+            }
         }
         let waits = [
             ("connect_timeout_ms", self.connect_timeout_ms),
@@ -266,6 +326,24 @@ impl SensorLinkConfig {
 pub enum SensorError {
     #[error(transparent)]
     Config(#[from] SensorConfigError),
+    #[error("sensor link kind `{kind}` is not built into this binary: {how}")]
+    NotBuiltIn {
+        kind: &'static str,
+        how: &'static str,
+    },
+    #[error("the GenICam device {device}: {reason}")]
+    Device { device: String, reason: String },
+    #[error("no new profile from the GenICam device {device} after {attempts} attempts of {timeout_ms} ms each: {missed} timed out, {lost} link losses, {rejected} buffers rejected (last: {last_rejection}), {repeated} repeated frames")]
+    NoProfile {
+        device: String,
+        attempts: u32,
+        timeout_ms: u64,
+        missed: u32,
+        lost: u32,
+        rejected: u32,
+        repeated: u32,
+        last_rejection: String,
+    },
     #[error("cannot connect to the sensor at {address} ({attempts} attempts): {source}")]
     Connect {
         address: String,

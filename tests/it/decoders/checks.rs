@@ -279,3 +279,94 @@ pub fn config(data: &[u8]) {
         }
     }
 }
+
+/// `protocol/genicam.md`: the GenICam 3D payload decoders. The first four bytes choose the
+/// pixel format, width, height and Scan3d flags, the rest is the payload; the whole input is
+/// also walked as chunk data in both byte orders and split into two multipart parts.
+pub fn genicam_payload(data: &[u8]) {
+    use scpcal::devices::sensor::genicam::payload::{
+        decode, read_chunk_field, select_parts, split_chunks, ChunkField, Coordinate, Endianness,
+        PartView, PixelFormat, Scan3dParams, MAX_CHUNKS,
+    };
+    let byte = |i: usize| data.get(i).copied().unwrap_or(0);
+    let format = PixelFormat::ALL[usize::from(byte(0)) % PixelFormat::ALL.len()];
+    let width = u64::from(byte(1)) + u64::from(byte(3) & 0x80) * 64;
+    let height = if byte(2) == 0xFF {
+        u64::MAX
+    } else {
+        u64::from(byte(2) % 4)
+    };
+    let flags = byte(3);
+    let coordinate = |bit: u8| Coordinate {
+        scale: if flags & bit != 0 { -0.25 } else { 0.01 },
+        offset: f64::from(flags),
+        invalid_raw: (flags & (bit << 3) != 0).then_some(0.0),
+    };
+    let params = Scan3dParams {
+        a: coordinate(1),
+        b: coordinate(2),
+        c: coordinate(4),
+        unit_mm: if flags & 0x40 != 0 { 25.4 } else { 1.0 },
+    };
+    let payload = data.get(4..).unwrap_or(&[]);
+    match decode(format, width, height, payload, &params) {
+        Ok(d) => {
+            assert_eq!(d.points.len() as u64, width * height);
+            assert_eq!(payload.len(), d.points.len() * format.bytes_per_point());
+            for p in d.points.iter().flatten() {
+                assert!(p.iter().all(|v| v.is_finite()), "{p:?}");
+            }
+            assert_eq!(d.row(d.rows - 1).len(), d.width);
+        }
+        Err(e) => assert_error_text(&e, "genicam decode"),
+    }
+    for order in [Endianness::Big, Endianness::Little] {
+        match split_chunks(data, order) {
+            Ok(chunks) => {
+                assert!(chunks.len() <= MAX_CHUNKS);
+                let mut end = data.len();
+                for c in &chunks {
+                    // Each chunk ends where its trailer starts, walking back from the end.
+                    assert_eq!(c.start + c.len + 8, end);
+                    end = c.start;
+                    let field = ChunkField {
+                        chunk_id: c.id,
+                        offset: usize::from(byte(0) % 16),
+                        bytes: if byte(1) % 2 == 0 { 4 } else { 8 },
+                        order,
+                    };
+                    if let Err(e) = read_chunk_field(data, &chunks, &field) {
+                        assert_error_text(&e, "genicam chunk field");
+                    }
+                }
+                assert_eq!(end, 0);
+            }
+            Err(e) => assert_error_text(&e, "genicam chunks"),
+        }
+    }
+    let half = payload.len() / 2;
+    let pfnc =
+        |i: usize| u32::from_le_bytes([byte(i), byte(i + 1), 0x10 | (byte(i + 2) & 0x2F), 0x01]);
+    let parts = [
+        PartView {
+            pixel_format: pfnc(0),
+            width,
+            height,
+            data: &payload[..half],
+        },
+        PartView {
+            pixel_format: pfnc(2),
+            width,
+            height,
+            data: &payload[half..],
+        },
+    ];
+    match select_parts(&parts) {
+        Ok(s) => {
+            if let Err(e) = decode(s.format, s.width, s.height, &s.data, &params) {
+                assert_error_text(&e, "genicam multipart decode");
+            }
+        }
+        Err(e) => assert_error_text(&e, "genicam multipart"),
+    }
+}
