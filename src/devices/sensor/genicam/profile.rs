@@ -169,7 +169,7 @@ impl FrameCounter {
         };
         let step = if raw > last {
             raw - last
-        } else if last >= 0xF000 && last <= 0xFFFF && raw < 0x1000 {
+        } else if (0xF000..=0xFFFF).contains(&last) && raw < 0x1000 {
             // 16-bit wrap, 0 skipped.
             (0xFFFF - last) + raw
         } else {
