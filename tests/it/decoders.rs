@@ -360,6 +360,7 @@ fn the_fuzz_seeds_and_saved_crashes_pass_the_checks() {
         ("config", checks::config),
         ("ur_rtde", checks::ur_rtde),
         ("export_source", checks::export_source),
+        ("genicam_payload", checks::genicam_payload),
     ];
     for (target, check) in targets {
         let seeds = corpus("seeds", target);

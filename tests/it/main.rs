@@ -8,6 +8,8 @@ mod export;
 mod faults;
 mod five_point_sim;
 mod geometry_doc;
+mod genicam_link;
+mod genicam_payload;
 mod hostile;
 mod live_daemon;
 mod man_and_version;

@@ -27,6 +27,7 @@ const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("config", checks::config),
     ("ur_rtde", checks::ur_rtde),
     ("export_source", checks::export_source),
+    ("genicam_payload", checks::genicam_payload),
 ];
 
 /// Largest input the mutator builds (the big formats' seeds are a few kB).
