@@ -114,12 +114,13 @@ fn report_svg_is_written_for_both_methods() {
         ok(&out);
         let text = std::fs::read_to_string(&svg).unwrap();
         assert!(text.starts_with("<?xml") && text.trim_end().ends_with("</svg>"));
-        assert!(text.contains("Seed Fig. 5"));
+        assert!(text.contains("jig distance deviation per sample (Fig. 5 of the seed paper)"));
         let bars = text.matches("mm</title></line>").count();
         if method == "ml" {
             assert_eq!(bars, 21 * 5, "one bar per sample and string");
         } else {
             assert_eq!(bars, 0, "the seed has no per-string residuals");
+            assert!(text.contains("this method gives no residuals per string"));
         }
     }
     let out = scpcal(&[
