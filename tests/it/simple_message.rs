@@ -48,7 +48,7 @@ enum Fault {
     Silent,
     OutOfStep,
     EStop,
-    FaultCode,
+    ErrorCode,
     NeverSettles,
 }
 
@@ -57,7 +57,7 @@ const FAULTS: [Fault; 6] = [
     Fault::Silent,
     Fault::OutOfStep,
     Fault::EStop,
-    Fault::FaultCode,
+    Fault::ErrorCode,
     Fault::NeverSettles,
 ];
 
@@ -67,7 +67,7 @@ fn fault_name(f: Fault) -> &'static str {
         Fault::Silent => "controller silent (no replies, no state stream)",
         Fault::OutOfStep => "reply with an impossible length prefix",
         Fault::EStop => "e-stop",
-        Fault::FaultCode => "controller fault code",
+        Fault::ErrorCode => "controller fault code",
         Fault::NeverSettles => "motion never settles",
     }
 }
@@ -84,6 +84,8 @@ fn gist(reason: &str) -> String {
         ("could not connect", "link lost"),
         ("lost", "link lost"),
         ("no reply", "no reply"),
+        ("not ready", "not ready"),
+        ("refused", "refused"),
     ]
     .iter()
     .find(|(k, _)| reason.contains(k))
@@ -140,7 +142,7 @@ async fn fault_cell(protocol: RobotProtocol, fault: Fault) -> String {
             Fault::Silent => s.script.silent = true,
             Fault::OutOfStep => s.script.corrupt_next_reply = true,
             Fault::EStop => s.script.estop_during_next_move = Some(Duration::from_millis(5)),
-            Fault::FaultCode => s.fault_code = 7,
+            Fault::ErrorCode => s.fault_code = 7,
             Fault::NeverSettles => s.script.never_settle = true,
         }
     })));
@@ -193,7 +195,9 @@ async fn fault_cell(protocol: RobotProtocol, fault: Fault) -> String {
         "{protocol:?} {fault:?} after resume"
     );
     daemon.stop().await;
-    format!("paused: {} → resumed → done", gist(&reason))
+    let outcome = format!("paused: {} → resumed → done", gist(&reason));
+    assert!(!outcome.contains('?'), "{protocol:?} {fault:?}: {reason}");
+    outcome
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -209,9 +213,7 @@ async fn robot_faults_while_moving_pause_stop_and_resume_on_every_profile_kind()
     for fault in FAULTS {
         let mut row = vec![fault_name(fault).to_string()];
         for (protocol, _) in protocols {
-            let outcome = fault_cell(protocol, fault).await;
-            assert!(!outcome.contains('?'), "{protocol:?} {fault:?}: {outcome}");
-            row.push(outcome);
+            row.push(fault_cell(protocol, fault).await);
         }
         table += &format!("| {} |\n", row.join(" | "));
     }
@@ -223,4 +225,25 @@ async fn robot_faults_while_moving_pause_stop_and_resume_on_every_profile_kind()
         ),
         &table,
     );
+}
+
+#[test]
+fn the_demo_runs_a_whole_campaign_over_simple_message() {
+    let out = std::process::Command::new(scpcal_bin())
+        .args(["demo", "--robot-protocol", "staubli"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("error: position "))
+        .unwrap_or_else(|| panic!("no error line: {stdout}"));
+    let mm: f64 = line["error: position ".len()..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(mm < 1.0, "{line}");
 }

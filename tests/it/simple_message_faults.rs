@@ -217,8 +217,17 @@ async fn staubli_a_link_dropped_after_the_point_is_an_unconfirmed_move() {
     r.robot.faults(|f| f.drop_link_on = Some("MOVE"));
     let err = r.client.move_to(&target(10.0)).await.unwrap_err();
     assert!(matches!(err, RobotError::MoveUnconfirmed { .. }), "{err}");
+    // The point was queued before the link went down: it runs (the mock's queue feeds the
+    // mechanism every 2 ms; a loaded machine may take longer).
+    for _ in 0..5000 {
+        if r.robot.counters().moves_received > 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
     r.client.state().await.unwrap();
-    assert_eq!(r.robot.counters().moves_received, 1);
+    r.client.read_joints().await.unwrap();
+    assert_eq!(r.robot.counters().moves_received, 1, "not sent again");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -14,11 +14,13 @@ use super::{
 };
 
 /// One robot controller link, chosen by `[links.robot] link.kind`.
+// One long-lived value per daemon: the size difference between variants costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum AnyRobot {
     /// `protocol/robot.md` over TCP or a serial line (`kind = "tcp"` or `"serial"`).
     Line(RobotClient<LinkConnector>),
     /// ROS-Industrial simple_message (`kind = "simple-message"`).
-    SimpleMessage(Box<SimpleMessageClient>),
+    SimpleMessage(SimpleMessageClient),
 }
 
 impl AnyRobot {
@@ -26,7 +28,7 @@ impl AnyRobot {
     pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
         Ok(match &config.link {
             LinkConfig::SimpleMessage(_) => {
-                AnyRobot::SimpleMessage(Box::new(SimpleMessageClient::from_config(config, limits)?))
+                AnyRobot::SimpleMessage(SimpleMessageClient::from_config(config, limits)?)
             }
             _ => AnyRobot::Line(RobotClient::from_config(config, limits)?),
         })

@@ -111,8 +111,13 @@ impl Ctx {
             .collect()
     }
 
+    /// Queues a point; an idle mechanism starts it at once (the controller's motion task
+    /// picks it up), so STATUS says in motion from the next message on.
     pub fn enqueue(&self, point: QueuedPoint) {
-        lock(&self.queue).push_back(point);
+        let mut queue = lock(&self.queue);
+        queue.push_back(point);
+        self.robot
+            .with_state(|s| start_next(s, &mut queue, Instant::now()));
     }
 
     /// Clears the queue and freezes the mechanism where it is (counted as a STOP).
@@ -317,47 +322,56 @@ async fn run_queue(robot: MockRobot, queue: Arc<Mutex<VecDeque<QueuedPoint>>>) {
     loop {
         tokio::time::sleep(Duration::from_millis(2)).await;
         let now = Instant::now();
-        robot.with_state(|s| {
-            s.advance(now);
-            if s.in_motion() {
-                return;
+        // Queue before world, as in `Ctx::enqueue`.
+        let mut queue = lock(&queue);
+        robot.with_state(|s| start_next(s, &mut queue, now));
+    }
+}
+
+/// Starts the next queued point if the mechanism is idle.
+fn start_next(
+    s: &mut crate::mock::robot::MockRobotState,
+    queue: &mut VecDeque<QueuedPoint>,
+    now: Instant,
+) {
+    s.advance(now);
+    if s.in_motion() {
+        return;
+    }
+    let Some(point) = queue.pop_front() else {
+        return;
+    };
+    let here = s.actual_joints_deg_at(now);
+    let max_speed = s.config().max_joint_speed_deg_s;
+    let speed_pct = match point.pace {
+        Pace::SpeedPct(p) => p,
+        Pace::Seconds(t) => {
+            // The mechanism lands within settle_error of the target: count that in, so a
+            // tiny move still ends within its segment time.
+            let distance = here
+                .iter()
+                .zip(&point.joints_deg)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+                + s.config().settle_error_deg;
+            if t > 0.0 {
+                (distance / t / max_speed * 100.0).clamp(1e-6, 100.0)
+            } else {
+                100.0
             }
-            let Some(point) = lock(&queue).pop_front() else {
-                return;
-            };
-            let here = s.actual_joints_deg_at(now);
-            let max_speed = s.config().max_joint_speed_deg_s;
-            let speed_pct = match point.pace {
-                Pace::SpeedPct(p) => p,
-                Pace::Seconds(t) => {
-                    // The mechanism lands within settle_error of the target: count that in,
-                    // so a tiny move still ends within its segment time.
-                    let distance = here
-                        .iter()
-                        .zip(&point.joints_deg)
-                        .map(|(a, b)| (a - b).abs())
-                        .fold(0.0, f64::max)
-                        + s.config().settle_error_deg;
-                    if t > 0.0 {
-                        (distance / t / max_speed * 100.0).clamp(1e-6, 100.0)
-                    } else {
-                        100.0
-                    }
-                }
-            };
-            let reply = s.execute(
-                &Request::MoveTo {
-                    speed_pct,
-                    joints_deg: point.joints_deg,
-                },
-                now,
-            );
-            if reply != crate::devices::robot::message::Reply::Ok {
-                // A refused motion aborts the rest, as a motion error aborts a RAPID/KAREL
-                // program's trajectory.
-                lock(&queue).clear();
-            }
-        });
+        }
+    };
+    let reply = s.execute(
+        &Request::MoveTo {
+            speed_pct,
+            joints_deg: point.joints_deg,
+        },
+        now,
+    );
+    if reply != crate::devices::robot::message::Reply::Ok {
+        // A refused motion aborts the rest, as a motion error aborts a RAPID/KAREL
+        // program's trajectory.
+        queue.clear();
     }
 }
 
@@ -415,10 +429,13 @@ async fn serve_motion(mut ctx: Ctx, stream: TcpStream) {
         let request = as_request(&ctx, &message);
         let silent = ctx.robot.with_state(|s| {
             s.counters.requests += 1;
-            if let (Some(r), Some(mut hook)) = (&request, s.hook.0.take()) {
-                hook(r, s);
-                if s.hook.0.is_none() {
-                    s.hook.0 = Some(hook);
+            if let Some(r) = &request {
+                if let Some(mut hook) = s.hook.0.take() {
+                    hook(r, s);
+                    // The hook may have installed another one; keep that.
+                    if s.hook.0.is_none() {
+                        s.hook.0 = Some(hook);
+                    }
                 }
             }
             s.script.silent

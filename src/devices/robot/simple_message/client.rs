@@ -71,6 +71,9 @@ pub struct SimpleMessageClient {
     motion: Option<Framed<TcpStream, FrameCodec>>,
     state: Option<StateLink>,
     next_seq: i32,
+    /// STATUS messages seen when the last move was accepted: settling counts only later
+    /// ones, so a STATUS sent before the server picked the move up cannot end the wait.
+    status_count_at_move: Option<u64>,
     stats: SimpleMessageStats,
 }
 
@@ -121,6 +124,7 @@ impl SimpleMessageClient {
             motion: None,
             state: None,
             next_seq: 0,
+            status_count_at_move: None,
             stats: SimpleMessageStats::default(),
         })
     }
@@ -264,13 +268,28 @@ impl SimpleMessageClient {
         }
     }
 
+    /// Waits for a STATUS newer than the call (the state "now", not the last one heard, which
+    /// can be a stream period old: an e-stop just cleared must read as cleared).
+    async fn next_fresh_status(&mut self) -> Result<([f64; MAX_JOINTS], Status), RobotError> {
+        if let Some(link) = &self.state {
+            let mut rx = link.rx.clone();
+            let seen = rx.borrow().status_count;
+            let _ = timeout(
+                self.sm.state_timeout,
+                rx.wait_for(|s| s.status_count > seen || s.ended.is_some()),
+            )
+            .await;
+        }
+        self.fresh()
+    }
+
     /// Reads the state, reconnecting up to `read_retries` times (reading is safe to repeat).
     async fn read_fresh(&mut self) -> Result<([f64; MAX_JOINTS], Status), RobotError> {
         let attempts = self.settings.backoff.max_attempts();
         let mut tries = 0;
         loop {
             self.ensure_connected(attempts).await?;
-            match self.fresh() {
+            match self.next_fresh_status().await {
                 Ok(v) => return Ok(v),
                 Err(e) if tries >= self.settings.read_retries => return Err(e),
                 Err(_) => tries += 1,
@@ -644,6 +663,7 @@ impl SimpleMessageClient {
                     .await
             }
         };
+        self.status_count_at_move = self.state.as_ref().map(|l| l.rx.borrow().status_count);
         match result {
             Ok(()) => Ok(()),
             Err(cause @ (RobotError::Timeout { .. } | RobotError::Disconnected { .. })) => {
@@ -755,7 +775,7 @@ impl SimpleMessageClient {
         let mut polls = 0;
         let mut last_error_deg = f64::INFINITY;
         let mut last_in_motion = true;
-        let mut last_status_count = None;
+        let mut last_status_count = self.status_count_at_move.take();
         loop {
             if Instant::now() >= deadline {
                 let stop = self.stop_outcome().await;
@@ -787,7 +807,7 @@ impl SimpleMessageClient {
                     }
                 }
             };
-            if last_status_count == Some(count) {
+            if last_status_count.is_some_and(|seen| count <= seen) {
                 continue;
             }
             last_status_count = Some(count);

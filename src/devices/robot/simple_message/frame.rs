@@ -55,7 +55,8 @@ impl From<RealBytes> for u8 {
 }
 
 impl RealBytes {
-    pub fn len(self) -> usize {
+    /// Bytes per real.
+    pub fn bytes(self) -> usize {
         usize::from(u8::from(self))
     }
 }
@@ -81,7 +82,7 @@ impl WireFormat {
     /// JOINT_FEEDBACK_EX for four groups (`4 + 4 x (4 + 4 + real + 30 x real)` body bytes).
     /// Anything above it is not a message but a stream out of step.
     pub fn max_length(self) -> usize {
-        let r = self.real_bytes.len();
+        let r = self.real_bytes.bytes();
         HEADER_LEN + 4 + 4 * (8 + r + 3 * MAX_JOINTS * r)
     }
 
@@ -116,7 +117,7 @@ impl WireFormat {
             RealBytes::Four => {
                 let mut r = v as f32;
                 while r.is_finite() && f64::from(r) > v {
-                    r = r.next_down();
+                    r = f32_step(r, false);
                 }
                 f64::from(r)
             }
@@ -131,13 +132,25 @@ impl WireFormat {
             RealBytes::Four => {
                 let mut r = v as f32;
                 while r.is_finite() && f64::from(r) < v {
-                    r = r.next_up();
+                    r = f32_step(r, true);
                 }
                 f64::from(r)
             }
             RealBytes::Eight => v,
         }
     }
+}
+
+/// The adjacent f32 above (`up`) or below a finite `r` (`f32::next_up` / `next_down` are
+/// newer than the crate's MSRV).
+fn f32_step(r: f32, up: bool) -> f32 {
+    if r == 0.0 {
+        let tiny = f32::from_bits(1);
+        return if up { tiny } else { -tiny };
+    }
+    let bits = r.to_bits();
+    let away_from_zero = (r > 0.0) == up;
+    f32::from_bits(if away_from_zero { bits + 1 } else { bits - 1 })
 }
 
 /// `comm_type` (REP-I0006, "Communication Types").

@@ -241,23 +241,23 @@ pub enum DecodeError {
 }
 
 fn joint_position_len(f: WireFormat) -> usize {
-    4 + MAX_JOINTS * f.real_bytes.len()
+    4 + MAX_JOINTS * f.real_bytes.bytes()
 }
 fn traj_pt_len(f: WireFormat) -> usize {
-    4 + (MAX_JOINTS + 2) * f.real_bytes.len()
+    4 + (MAX_JOINTS + 2) * f.real_bytes.bytes()
 }
 fn traj_pt_full_len(f: WireFormat) -> usize {
-    12 + (1 + 3 * MAX_JOINTS) * f.real_bytes.len()
+    12 + (1 + 3 * MAX_JOINTS) * f.real_bytes.bytes()
 }
 fn feedback_len(f: WireFormat) -> usize {
-    8 + (1 + 3 * MAX_JOINTS) * f.real_bytes.len()
+    8 + (1 + 3 * MAX_JOINTS) * f.real_bytes.bytes()
 }
 const STATUS_LEN: usize = 28;
 fn moto_ctrl_len(f: WireFormat) -> usize {
-    12 + MAX_JOINTS * f.real_bytes.len()
+    12 + MAX_JOINTS * f.real_bytes.bytes()
 }
 fn moto_reply_len(f: WireFormat) -> usize {
-    20 + MAX_JOINTS * f.real_bytes.len()
+    20 + MAX_JOINTS * f.real_bytes.bytes()
 }
 
 impl Message {
@@ -484,7 +484,7 @@ mod tests {
     use crate::devices::robot::simple_message::frame::{ByteOrder, RealBytes};
 
     fn every_message() -> Vec<Message> {
-        let j = joint_array(&[0.1, -0.2, 0.3, -3.0, 1.5, 2.5]);
+        let j = joint_array(&[0.125, -0.25, 0.375, -3.0, 1.5, 2.5]);
         vec![
             Message::new(
                 msg_type::JOINT_TRAJ_PT,
