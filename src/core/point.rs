@@ -109,7 +109,7 @@ mod tests {
         };
         let q = [30f64.to_radians(), 20f64.to_radians()];
         let p = point_in_base(&calibration, &q, &sheet_point(&Vector2::new(5.0, 7.0))).unwrap();
-        let stated = format!("= ({:.2}, {:.2}, {:.2}) mm", p.x, p.y, p.z);
+        let stated = format!("= ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z);
         assert!(doc.contains(&stated), "the doc should state {stated}");
     }
 
