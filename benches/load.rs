@@ -180,7 +180,7 @@ async fn campaign(options: &Options, clients: usize, client_runtime: &Handle) ->
     let dataset_text = outcome
         .result
         .as_ref()
-        .and_then(|r| r["result"]["dataset"].as_str())
+        .and_then(|r| r["result"]["report"]["dataset"].as_str())
         .and_then(|path| std::fs::read_to_string(path).ok())
         .unwrap_or_default();
     daemon.stop().await;

@@ -20,6 +20,9 @@
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`solve`]: the identification layer: a dataset and typed options in, a typed solution and
+//!   its report (`protocol/solve-report.md`) out; used by `scpcal solve` and the daemon alike.
+//! - [`report`]: pure formatting of a solve's ML sections and its SVG picture.
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
 //! - [`mock`]: the other end of those wires, serving a simulated cell, for tests and the demo.
@@ -32,3 +35,4 @@ pub mod devices;
 pub mod format;
 pub mod mock;
 pub mod report;
+pub mod solve;

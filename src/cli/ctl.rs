@@ -8,11 +8,11 @@
 //! Exit codes: 0 done; 1 the daemon refused the command (its error is printed); 2 bad
 //! arguments or token file; 3 the daemon could not be reached or broke the protocol.
 
-use crate::daemon::api::{CampaignStatus, Command, Event, Phase, Status};
+use crate::daemon::api::{CampaignResult, CampaignStatus, Command, Event, Phase, Reply, Status};
 use crate::daemon::operator::protocol::{RequestBody, StreamLine};
 use crate::daemon::operator::{ClientError, OperatorClient, Subscription, Token, TokenError};
 use clap::{Args, Subcommand};
-use serde_json::{Map, Value};
+use serde_json::Value;
 use std::future::Future;
 use std::io::{self, IsTerminal, Write};
 use std::path::PathBuf;
@@ -127,6 +127,12 @@ pub enum CtlError {
     Output(#[source] io::Error),
     #[error("the daemon closed the event stream")]
     StreamEnded,
+    /// The reply is not the shape this `ctl` knows for the command (another version?).
+    #[error("the daemon's reply to `{command}` is not understood: {message}")]
+    BadReply {
+        command: &'static str,
+        message: String,
+    },
 }
 
 impl CtlError {
@@ -222,8 +228,12 @@ async fn send<W: Write>(
         out.json(&reply)?;
     }
     let result = reply.into_result().map_err(ClientError::Refused)?;
+    let typed = Reply::from_wire(command, result).map_err(|e| CtlError::BadReply {
+        command: command.name(),
+        message: e.to_string(),
+    })?;
     if !json {
-        out.print(&format_reply(command, &result))?;
+        out.print(&format_reply(command, &typed))?;
     }
     Ok(())
 }
@@ -562,21 +572,20 @@ fn or_dash(text: &str) -> &str {
     }
 }
 
-/// Human output for a command's result.
-pub fn format_reply(command: &Command, result: &Value) -> String {
-    match command {
-        Command::Status => match serde_json::from_value::<Status>(result.clone()) {
-            Ok(status) => format_status(&status),
-            Err(_) => format_value(result),
-        },
-        Command::Result { .. } => format_result(result),
-        Command::History => format_history(result),
+/// Human output for a command's (typed) answer.
+pub fn format_reply(command: &Command, reply: &Reply) -> String {
+    match reply {
+        Reply::Status(status) => format_status(status),
+        Reply::Result(result) => format_result(result),
+        Reply::History(history) => {
+            format_history(&serde_json::to_value(history).unwrap_or(Value::Null))
+        }
         other => {
-            let details = format_value(result);
+            let details = format_value(&serde_json::to_value(other).unwrap_or(Value::Null));
             if details.is_empty() {
-                format!("{}: ok", other.name())
+                format!("{}: ok", command.name())
             } else {
-                format!("{}: ok\n{details}", other.name())
+                format!("{}: ok\n{details}", command.name())
             }
         }
     }
@@ -647,54 +656,55 @@ fn pose_text(pose: [f64; 6]) -> String {
     )
 }
 
-/// Member names under which results carry the sensor pose and its standard deviations.
+/// Member names under which records carry the sensor pose.
 const POSE_KEYS: [&str; 2] = ["t_flange_sensor", "sensor"];
-const STD_KEYS: [&str; 2] = ["t_flange_sensor_std", "sensor_std"];
 
-/// The first of `keys` in `object` that holds a pose.
-fn find_pose<'a>(object: &Map<String, Value>, keys: &[&'a str]) -> Option<(&'a str, [f64; 6])> {
-    keys.iter()
-        .find_map(|&key| pose_numbers(object.get(key)).map(|pose| (key, pose)))
-}
-
-/// The identification result: the sensor pose as a table (value and, when given, standard
-/// deviation), then the other fields. The engine answers `{"campaign", "result": {..}}` with
-/// the pose as `sensor`/`sensor_std`; `t_flange_sensor`/`t_flange_sensor_std` are read too,
-/// at the top or inside `result` (objects with `x y z` in mm and `rx ry rz` in degrees).
-pub fn format_result(result: &Value) -> String {
-    let Some(top) = result.as_object() else {
-        return format_value(result);
-    };
-    // The inner `result` object's fields are listed with the outer ones.
-    let mut fields = top.clone();
-    if let Some(Value::Object(inner)) = fields.remove("result") {
-        fields.extend(inner);
-    } else if let Some(inner) = top.get("result") {
-        fields.insert("result".into(), inner.clone());
+/// The identification result: the sensor pose as a table (value and, for ML, standard
+/// deviation), the identified kinematic parameters, then the headline figures.
+pub fn format_result(result: &CampaignResult) -> String {
+    let report = &result.result.report;
+    let pose = |p: &crate::core::pose::Pose6| [p.x, p.y, p.z, p.rx, p.ry, p.rz];
+    let mut text = format!("{:<8}", "");
+    for h in ["x mm", "y mm", "z mm", "rx deg", "ry deg", "rz deg"] {
+        text.push_str(&format!("{h:>11}"));
     }
-    let mut text = String::new();
-    if let Some((pose_key, pose)) = find_pose(&fields, &POSE_KEYS) {
-        fields.remove(pose_key);
-        text.push_str(&format!("{:<8}", ""));
-        for h in ["x mm", "y mm", "z mm", "rx deg", "ry deg", "rz deg"] {
-            text.push_str(&format!("{h:>11}"));
-        }
-        text.push('\n');
-        text.push_str(&format!("{:<8}", "sensor"));
-        for v in pose {
+    text.push('\n');
+    let mut row = |label: &str, values: [f64; 6]| {
+        text.push_str(&format!("{label:<8}"));
+        for v in values {
             text.push_str(&format!("{v:>11.4}"));
         }
         text.push('\n');
-        if let Some((std_key, std)) = find_pose(&fields, &STD_KEYS) {
-            fields.remove(std_key);
-            text.push_str(&format!("{:<8}", "± std"));
-            for v in std {
-                text.push_str(&format!("{v:>11.4}"));
-            }
-            text.push('\n');
-        }
+    };
+    row("sensor", pose(&report.sensor));
+    if let Some(std) = report.sensor_std() {
+        row("± std", pose(&std));
     }
-    text.push_str(&format_value(&Value::Object(fields)));
+    let mut rows = vec![
+        ("campaign".to_owned(), result.campaign.clone()),
+        ("method".to_owned(), report.method.name().to_owned()),
+        ("dataset".to_owned(), report.dataset.clone()),
+        (
+            "samples".to_owned(),
+            format!("{} used of {}", report.samples_used, report.samples_total),
+        ),
+    ];
+    for p in &report.robot {
+        let std = p.std.map(|s| format!(" ± {s:.4}")).unwrap_or_default();
+        rows.push((p.name.clone(), format!("{:.4}{std} {}", p.value, p.unit)));
+    }
+    let summary = &report.summary;
+    rows.push((
+        "fig5 max mm".to_owned(),
+        format!(
+            "{:.4} before, {:.4} after",
+            summary.max_distance_deviation_before_mm, summary.max_distance_deviation_after_mm
+        ),
+    ));
+    if let Some(rms) = summary.rms_mm {
+        rows.push(("rms_mm".to_owned(), format!("{rms:.4}")));
+    }
+    text.push_str(&aligned(&rows));
     text
 }
 
@@ -890,68 +900,59 @@ mod tests {
         assert!(idle.contains("campaign     none"), "{idle}");
     }
 
+    /// A real solve report of the simulated cell, as the engine stores and answers it.
+    fn campaign_result(params: &[&str]) -> CampaignResult {
+        let cell = crate::core::sim::SimCell::new(&Default::default()).unwrap();
+        let dataset = crate::format::dataset::Dataset::new(cell.seeded_dataset().unwrap());
+        let robot = &dataset.data.robot_nominal;
+        let opts = crate::solve::SolveOptions {
+            params: params
+                .iter()
+                .map(|p| crate::core::identify::ParamId::parse(p, robot).unwrap())
+                .collect(),
+            ..Default::default()
+        };
+        let report = crate::solve::solve(&dataset, &opts).unwrap().report;
+        CampaignResult {
+            campaign: "c-0003".into(),
+            result: crate::daemon::records::ResultFile::new("c-0003".into(), report),
+        }
+    }
+
     #[test]
-    fn result_shows_the_sensor_pose_table_with_std() {
-        let result = json!({
-            "campaign": "c-0003",
-            "t_flange_sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0},
-            "t_flange_sensor_std": {"x": 0.01, "y": 0.02, "z": 0.03, "rx": 0.001, "ry": 0.002, "rz": 0.003},
-            "rms_mm": 0.048
-        });
-        let text = format_result(&result);
+    fn result_shows_the_sensor_pose_table_with_std_and_the_robot() {
+        let result = campaign_result(&["x", "y", "z", "rx", "ry", "rz", "alpha4"]);
+        // Read back from the wire as the daemon sends it.
+        let wire = serde_json::to_value(Reply::Result(Box::new(result.clone()))).unwrap();
+        let command = Command::Result { campaign: None };
+        let typed = Reply::from_wire(&command, wire).expect("the engine's shape");
+        let text = format_reply(&command, &typed);
         let lines: Vec<&str> = text.lines().collect();
         assert!(
             lines[0].contains("x mm") && lines[0].contains("rz deg"),
             "{text}"
         );
+        let s = result.result.report.sensor;
         let sensor: Vec<&str> = lines[1].split_whitespace().collect();
-        assert_eq!(
-            sensor,
-            ["sensor", "1.5000", "-2.2500", "150.0000", "0.1000", "-0.2000", "90.0000"]
-        );
+        assert_eq!(sensor[0], "sensor");
+        assert_eq!(sensor[3], format!("{:.4}", s.z), "{text}");
         assert!(lines[2].starts_with("± std"), "{text}");
-        assert!(lines[2].ends_with("0.0030"), "{text}");
-        assert!(text.contains("rms_mm    0.048"), "{text}");
-        assert!(!text.contains("t_flange_sensor"), "{text}");
-        // Without a pose the fields are listed as they are.
-        let text = format_result(&json!({"campaign": "c-1", "state": "none yet"}));
-        assert_eq!(text, "campaign  c-1\nstate     none yet\n");
-    }
-
-    #[test]
-    fn result_reads_the_engines_nested_shape() {
-        let result = json!({
-            "campaign": "c-0003",
-            "result": {
-                "sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0},
-                "sensor_std": {"x": 0.01, "y": 0.02, "z": 0.03, "rx": 0.001, "ry": 0.002, "rz": 0.003},
-                "method": "ml",
-                "summary": {"rms_mm": 0.048, "samples": 21}
-            }
-        });
-        let text = format_result(&result);
-        let lines: Vec<&str> = text.lines().collect();
-        assert!(
-            lines[1].starts_with("sensor ") && lines[1].contains("150.0000"),
-            "{text}"
-        );
-        assert!(
-            lines[2].starts_with("± std") && lines[2].contains("0.0300"),
-            "{text}"
-        );
         let rows: Vec<Vec<&str>> = lines
             .iter()
             .map(|l| l.split_whitespace().collect())
             .collect();
-        for expected in [
-            vec!["campaign", "c-0003"],
-            vec!["method", "ml"],
-            vec!["summary.rms_mm", "0.048"],
-            vec!["summary.samples", "21"],
-        ] {
+        for expected in [vec!["campaign", "c-0003"], vec!["method", "ml"]] {
             assert!(rows.contains(&expected), "{expected:?} in\n{text}");
         }
-        assert!(!text.contains("sensor_std"), "{text}");
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with("alpha4") && l.contains("± ") && l.ends_with("deg")),
+            "{text}"
+        );
+        // Another shape is refused by name, not guessed at.
+        let e = Reply::from_wire(&command, json!({"campaign": "c-1", "sensor": {}})).unwrap_err();
+        assert!(e.to_string().contains("result"), "{e}");
     }
 
     #[test]
@@ -1089,32 +1090,29 @@ mod tests {
 
     #[test]
     fn other_replies_say_ok_and_list_their_fields() {
-        assert_eq!(format_reply(&Command::Accept, &Value::Null), "accept: ok");
+        let pose = json!({"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0});
+        let read = |command: &Command, wire: Value| {
+            let typed = Reply::from_wire(command, wire).expect("the engine's shape");
+            format_reply(command, &typed)
+        };
+        let teach = Command::Teach {
+            placement: "P1".into(),
+        };
         assert_eq!(
-            format_reply(
-                &Command::Teach {
-                    placement: "P1".into()
-                },
-                &json!({"placement": "P1"})
-            ),
-            "teach: ok\nplacement  P1\n"
+            read(&teach, json!({"placement": "P1", "joints_deg": [0.0, 1.0]})),
+            "teach: ok\njoints_deg  [0.0,1.0]\nplacement   P1\n"
         );
-        let accepted = json!({
-            "calibration": "cal-0003",
-            "t_flange_sensor": {"x": 1.5, "y": -2.25, "z": 150.0, "rx": 0.1, "ry": -0.2, "rz": 90.0}
-        });
+        let accepted = json!({"calibration": "cal-0003", "t_flange_sensor": pose});
         assert_eq!(
-            format_reply(&Command::Accept, &accepted),
+            read(&Command::Accept, accepted),
             "accept: ok\ncalibration      cal-0003\n\
              t_flange_sensor  1.500 -2.250 150.000 mm, 0.1000 -0.2000 90.0000 deg\n"
         );
         assert_eq!(
-            format_reply(
-                &Command::Abort,
-                &json!({"aborted": true, "stop_sent": true})
-            ),
+            read(&Command::Abort, json!({"aborted": true, "stop_sent": true})),
             "abort: ok\naborted    true\nstop_sent  true\n"
         );
+        assert!(Reply::from_wire(&Command::Accept, Value::Null).is_err());
     }
 
     #[test]

@@ -191,7 +191,8 @@ async fn drive(
         .await
         .map_err(err)?;
     let accepted = control.call(Command::Accept).await.map_err(err)?;
-    let sensor: Pose6 = serde_json::from_value(result["result"]["sensor"].clone()).map_err(err)?;
+    let sensor: Pose6 =
+        serde_json::from_value(result["result"]["report"]["sensor"].clone()).map_err(err)?;
     let truth = cell.truth().sensor;
     let d_pos = ((sensor.x - truth.x).powi(2)
         + (sensor.y - truth.y).powi(2)

@@ -8,13 +8,11 @@
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
-mod jig_pose;
-pub mod ml_solve;
 pub mod mock_cell;
 pub mod plan;
-pub mod report;
 pub mod simulate;
 pub mod solve;
+pub mod solve_svg;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;

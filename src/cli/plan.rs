@@ -52,7 +52,7 @@ pub fn run(args: &PlanArgs, out: &mut dyn Write) -> Result<(), PlanCliError> {
     let campaign = args
         .campaign
         .clone()
-        .unwrap_or_else(|| settings.raw.campaign.default.clone());
+        .unwrap_or_else(|| settings.campaign.default.clone());
     let planned = plan_campaign(
         &settings,
         &campaign,

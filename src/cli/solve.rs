@@ -1,17 +1,12 @@
 //! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--json] [--report FILE.svg]`:
-//! load a dataset, identify, report. `ml` (the default) is in `ml_solve`; `seed` gets each
-//! sample's jig pose from its five points and runs the seed's differencing.
+//! the command's edge around [`crate::solve`]: arguments, reading the file, printing the
+//! report (and drawing it, `solve_svg`), exit codes.
 
-use super::jig_pose::jig_pose;
-use super::report::{BeforeAfter, Method, SkippedSample, SolveReport};
 use super::{EXIT_DATA, EXIT_FAILURE, EXIT_USAGE};
 use crate::core::data::CalibrationData;
-use crate::core::identify::evaluation::{evaluate, EvaluationError};
-use crate::core::identify::ml::MlError;
-use crate::core::identify::seed::{self, SeedError, SeedOptions};
 use crate::core::identify::ParamId;
-use crate::core::pose::Iso3;
 use crate::format::dataset::{Dataset, DatasetError, MAX_DATASET_BYTES};
+use crate::solve::{self as solver, Method, Solution, SolveOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
@@ -56,23 +51,17 @@ pub enum SolveError {
     Dataset { path: PathBuf, source: DatasetError },
     #[error("--params: {0}")]
     Params(String),
-    #[error("{path}: no sample gave a usable jig pose ({skipped} skipped)")]
-    NoUsableSamples { path: PathBuf, skipped: usize },
-    #[error("{path}: seed estimator: {source}")]
-    Seed { path: PathBuf, source: SeedError },
-    #[error("{path}: ML estimator: {source}")]
-    Ml { path: PathBuf, source: MlError },
     #[error("--robust: {0}")]
     Robust(String),
+    #[error("{path}: {source}")]
+    Solve {
+        path: PathBuf,
+        source: solver::SolveError,
+    },
     #[error("writing the report picture {path}: {source}")]
     Report {
         path: PathBuf,
         source: std::io::Error,
-    },
-    #[error("{path}: evaluation: {source}")]
-    Evaluation {
-        path: PathBuf,
-        source: EvaluationError,
     },
     #[error("writing the report: {0}")]
     Output(std::io::Error),
@@ -82,12 +71,9 @@ impl SolveError {
     pub fn exit_code(&self) -> u8 {
         match self {
             SolveError::Params(_) | SolveError::Robust(_) => EXIT_USAGE,
-            SolveError::Read { .. }
-            | SolveError::Dataset { .. }
-            | SolveError::NoUsableSamples { .. }
-            | SolveError::Seed { .. }
-            | SolveError::Ml { .. }
-            | SolveError::Evaluation { .. } => EXIT_DATA,
+            SolveError::Read { .. } | SolveError::Dataset { .. } | SolveError::Solve { .. } => {
+                EXIT_DATA
+            }
             SolveError::Output(_) | SolveError::Report { .. } => EXIT_FAILURE,
         }
     }
@@ -137,90 +123,43 @@ pub fn parse_params(
     Ok(params)
 }
 
-/// The samples whose jig pose could be computed, with those poses, and the others with why.
-fn usable_samples(data: &CalibrationData) -> (CalibrationData, Vec<Iso3>, Vec<SkippedSample>) {
-    let mut used = data.clone();
-    used.samples.clear();
-    let mut poses = Vec::new();
-    let mut skipped = Vec::new();
-    for s in &data.samples {
-        match jig_pose(&data.jig, &s.points) {
-            Ok(pose) => {
-                used.samples.push(s.clone());
-                poses.push(pose);
-            }
-            Err(reason) => {
-                let placement = data
-                    .placements
-                    .get(s.placement)
-                    .cloned()
-                    .unwrap_or_default();
-                tracing::warn!(sample = %s.id, %placement, %reason, "sample skipped: no jig pose");
-                skipped.push(SkippedSample {
-                    id: s.id.clone(),
-                    placement,
-                    reason,
-                });
-            }
-        }
-    }
-    (used, poses, skipped)
+/// The solve options of a command line on a dataset.
+pub fn options(args: &SolveArgs, dataset: &Dataset) -> Result<SolveOptions, SolveError> {
+    let robust = match &args.robust {
+        Some(r) => solver::parse_robust(r).map_err(SolveError::Robust)?,
+        None => crate::core::identify::ml::RobustLoss::None,
+    };
+    Ok(SolveOptions {
+        method: args.method,
+        params: parse_params(args.params.as_deref(), &dataset.data)?,
+        robust,
+        estimate_jig: args.estimate_jig,
+        noise: None,
+        dataset_label: args.dataset.display().to_string(),
+    })
 }
 
-/// Builds the report without printing it (the command's whole computation).
-pub fn solve(args: &SolveArgs) -> Result<SolveReport, SolveError> {
-    let path = &args.dataset;
-    let dataset = read_dataset(path)?;
-    let data = &dataset.data;
-    let params = parse_params(args.params.as_deref(), data)?;
-    match args.method {
-        Method::Ml => super::ml_solve::solve_ml(args, &dataset, params),
-        Method::Seed => {
-            let (used, poses, skipped) = usable_samples(data);
-            if used.samples.is_empty() {
-                return Err(SolveError::NoUsableSamples {
-                    path: path.clone(),
-                    skipped: skipped.len(),
-                });
-            }
-            let result = seed::identify(&used, &poses, &params, &SeedOptions::default()).map_err(
-                |source| SolveError::Seed {
-                    path: path.clone(),
-                    source,
-                },
-            )?;
-            let eval_err = |source| SolveError::Evaluation {
-                path: path.clone(),
-                source,
-            };
-            let before = evaluate(
-                &used,
-                &used.robot_nominal,
-                &used.t_flange_sensor_nominal,
-                &poses,
-            )
-            .map_err(eval_err)?;
-            let after = evaluate(&used, &result.robot, &result.t_flange_sensor, &poses)
-                .map_err(eval_err)?;
-            let report = SolveReport::from_seed(
-                path.display().to_string(),
-                &used,
-                data.samples.len(),
-                skipped,
-                &result,
-                BeforeAfter { before, after },
-            );
-            if let Some(file) = &args.report {
-                super::ml_solve::write_seed_svg(file, &report)?;
-            }
-            Ok(report)
-        }
+/// Reads the dataset, solves, draws the picture when asked: the command's whole computation
+/// without printing.
+pub fn solve(args: &SolveArgs) -> Result<Solution, SolveError> {
+    let dataset = read_dataset(&args.dataset)?;
+    let opts = options(args, &dataset)?;
+    let solution = solver::solve(&dataset, &opts).map_err(|source| SolveError::Solve {
+        path: args.dataset.clone(),
+        source,
+    })?;
+    if let Some(file) = &args.report {
+        super::solve_svg::write_svg(file, &solution).map_err(|source| SolveError::Report {
+            path: file.clone(),
+            source,
+        })?;
     }
+    Ok(solution)
 }
 
 /// Runs `scpcal solve`, writing the report to `out`.
 pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), SolveError> {
-    let report = solve(args)?;
+    let report = solve(args)?.report;
     let text = if args.json {
         let mut json = serde_json::to_string_pretty(&report)
             .map_err(|e| SolveError::Output(std::io::Error::other(e)))?;

@@ -506,8 +506,8 @@ fn labellings(
         .filter(move |(_, p)| labelling == Labelling::Known || top_side.admits(top_side_of(p)))
 }
 
-/// B <-> C and B' <-> C'.
-fn mirrored(points: &FivePoints) -> FivePoints {
+/// The same five points with B <-> C and B' <-> C' swapped (the mirrored labelling).
+pub fn mirrored(points: &FivePoints) -> FivePoints {
     let mut m = *points;
     m.swap(StringId::B.index(), StringId::C.index());
     m.swap(StringId::Bp.index(), StringId::Cp.index());

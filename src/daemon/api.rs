@@ -192,3 +192,151 @@ pub enum EngineError {
     #[error("the engine is shutting down")]
     ShuttingDown,
 }
+
+/// The engine's answer to a command, typed. On the wire it is the reply's `result` object
+/// (`protocol/operator.md`), each variant's fields at its top level; `scpcal ctl` reads it
+/// back with [`Reply::from_wire`], knowing which command it sent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Reply {
+    Status(Status),
+    Started(Started),
+    Continued(Continued),
+    Resumed(Resumed),
+    Aborted(Aborted),
+    Result(Box<CampaignResult>),
+    Accepted(Activated),
+    Rejected(Rejected),
+    History(History),
+    RolledBack(RolledBack),
+    Taught(Taught),
+    Verified {
+        calibration: String,
+        poses: usize,
+        max_deviation_mm: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Started {
+    /// The new campaign's id.
+    pub campaign: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Continued {
+    /// The placement now measured.
+    pub placement: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Resumed {
+    /// Where the campaign went on: `preflight`, or `identifying` when nothing is left to
+    /// measure.
+    pub phase: Phase,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Aborted {
+    pub aborted: bool,
+    /// Whether the STOP reached the controller.
+    pub stop_sent: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_error: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignResult {
+    pub campaign: String,
+    /// The campaign's `result.json`.
+    pub result: crate::daemon::records::ResultFile,
+}
+
+/// `accept`: the calibration now active.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Activated {
+    pub calibration: String,
+    pub t_flange_sensor: crate::core::pose::Pose6,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rejected {
+    pub rejected: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct History {
+    /// The active calibration's id.
+    pub active: Option<String>,
+    /// Every accepted calibration, newest first.
+    pub calibrations: Vec<crate::daemon::records::CalibrationRecord>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RolledBack {
+    /// The calibration active again.
+    pub active: String,
+    pub t_flange_sensor: crate::core::pose::Pose6,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Taught {
+    pub placement: String,
+    pub joints_deg: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VerifiedWire {
+    calibration: String,
+    poses: usize,
+    max_deviation_mm: f64,
+}
+
+impl Reply {
+    /// The answer to `abort`: whether the STOP reached the controller.
+    pub fn aborted(stop: &Result<(), crate::devices::robot::RobotError>) -> Self {
+        Reply::Aborted(Aborted {
+            aborted: true,
+            stop_sent: stop.is_ok(),
+            stop_error: stop.as_ref().err().map(|e| e.to_string()),
+        })
+    }
+
+    /// Reads a reply's `result` as the answer to `command`; a reply of another shape is an
+    /// error naming what is wrong (a daemon of another version, say).
+    pub fn from_wire(command: &Command, result: serde_json::Value) -> serde_json::Result<Self> {
+        use serde_json::from_value as read;
+        Ok(match command {
+            Command::Status => Reply::Status(read(result)?),
+            Command::Start { .. } => Reply::Started(read(result)?),
+            Command::Continue => Reply::Continued(read(result)?),
+            Command::Resume => Reply::Resumed(read(result)?),
+            Command::Abort => Reply::Aborted(read(result)?),
+            Command::Result { .. } => Reply::Result(Box::new(read(result)?)),
+            Command::Accept => Reply::Accepted(read(result)?),
+            Command::Reject => Reply::Rejected(read(result)?),
+            Command::History => Reply::History(read(result)?),
+            Command::Rollback { .. } => Reply::RolledBack(read(result)?),
+            Command::Teach { .. } => Reply::Taught(read(result)?),
+            Command::Verify => {
+                let v: VerifiedWire = read(result)?;
+                Reply::Verified {
+                    calibration: v.calibration,
+                    poses: v.poses,
+                    max_deviation_mm: v.max_deviation_mm,
+                }
+            }
+        })
+    }
+}

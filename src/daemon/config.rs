@@ -7,6 +7,7 @@
 //! its limits [-120, 120]`).
 
 use crate::core::fov::SensorFov;
+use crate::core::identify::ml::{NoiseModel, RobustLoss};
 use crate::core::identify::ParamId;
 use crate::core::jig::{Jig, JigError};
 use crate::core::plan::PlanOptions;
@@ -14,9 +15,9 @@ use crate::core::pose::{Pose6, PoseParams, POSE_CONVENTION};
 use crate::core::profile::ExtractionSettings;
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
 use crate::core::sim::SimConfig;
-use crate::daemon::operator::OperatorConfig;
-use crate::devices::robot::{MotionLimits, MoveTarget, RobotLinkConfig};
-use crate::devices::sensor::SensorLinkConfig;
+use crate::daemon::operator::{OperatorConfig, OperatorSettings};
+use crate::devices::robot::{AnyRobot, MotionLimits, MoveTarget, RobotLinkConfig};
+use crate::devices::sensor::{self, SensorLinkConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -121,14 +122,9 @@ impl Default for NoiseFigures {
     }
 }
 
-/// Which estimator the campaign's identification uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Method {
-    #[default]
-    Ml,
-    Seed,
-}
+/// Which estimator the campaign's identification uses (the same type as `scpcal solve
+/// --method`).
+pub use crate::solve::Method;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -136,6 +132,10 @@ pub struct RawEstimator {
     pub method: Method,
     /// Parameters to identify: `x y z rx ry rz`, `theta<N>`, `d<N>`, `a<N>`, `alpha<N>`.
     pub params: Vec<String>,
+    /// ML only: robust loss against bad samples, `none`, `huber:K` or `cauchy:K`.
+    pub robust: String,
+    /// ML only: also estimate the jig's string geometry (the drilled holes' positions).
+    pub estimate_jig: bool,
     /// Preflight fails when the planned poses predict a worse SCP origin std than this, mm.
     pub target_sensor_std_mm: Option<f64>,
     /// Measure anyway when the plan predicts a worse SCP origin std than the target (the
@@ -148,6 +148,8 @@ impl Default for RawEstimator {
         RawEstimator {
             method: Method::Ml,
             params: Pose6::NAMES.iter().map(|s| s.to_string()).collect(),
+            robust: "none".into(),
+            estimate_jig: false,
             target_sensor_std_mm: None,
             allow_poor_plan: false,
         }
@@ -246,10 +248,11 @@ pub struct PlacementSettings {
     pub poses: PoseSource,
 }
 
-/// The validated settings the daemon runs on.
-#[derive(Debug, Clone, PartialEq)]
+/// The validated settings the daemon runs on: every field is checked, nothing of the file is
+/// kept beyond what is typed here (the links stay in their documented form because the device
+/// seams build their clients from it; `from_raw` has built them once to prove it can).
+#[derive(Debug, Clone)]
 pub struct Settings {
-    pub raw: RawConfig,
     pub robot_nominal: RobotModel,
     pub limits: MotionLimits,
     pub speed_percent: f64,
@@ -258,13 +261,35 @@ pub struct Settings {
     pub fov: SensorFov,
     pub extraction: ExtractionSettings,
     pub links: RawLinks,
-    pub operator: OperatorConfig,
+    pub operator: OperatorSettings,
     pub state_dir: PathBuf,
     pub noise: NoiseFigures,
     pub method: Method,
     pub params: Vec<ParamId>,
+    /// ML only: the robust loss of the identification.
+    pub robust: RobustLoss,
+    /// ML only: estimate the jig's string geometry too.
+    pub estimate_jig: bool,
+    /// Preflight refuses a plan predicting a worse SCP origin std than this, mm.
+    pub target_sensor_std_mm: Option<f64>,
+    /// Measure anyway when the plan misses the target.
+    pub allow_poor_plan: bool,
+    /// The campaign `start` runs by default, retakes, quality gate.
+    pub campaign: CampaignDefaults,
     pub campaigns: BTreeMap<String, Vec<PlacementSettings>>,
+    /// How generated poses are chosen.
+    pub plan: PlanOptions,
     pub sim: SimConfig,
+}
+
+impl Settings {
+    /// The noise figures as the estimator takes them.
+    pub fn noise_model(&self) -> NoiseModel {
+        NoiseModel {
+            sensor_sigma_mm: self.noise.sensor_sigma_mm,
+            joint_sigma_rad: self.noise.joint_sigma_deg.to_radians(),
+        }
+    }
 }
 
 /// One step of a path into the file: a key or an array index.
@@ -318,21 +343,25 @@ pub enum ConfigError {
 
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> Result<Settings, ConfigError> {
+    parse(&load_text(path)?, &path.display().to_string())
+}
+
+/// A configuration file's text (UTF-8), unvalidated.
+pub fn load_text(path: &Path) -> Result<String, ConfigError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| ConfigError::Read {
         file: file.clone(),
         message: e.to_string(),
     })?;
-    let text = String::from_utf8(bytes).map_err(|e| ConfigError::Invalid {
-        file: file.clone(),
+    String::from_utf8(bytes).map_err(|e| ConfigError::Invalid {
+        file,
         line: 0,
         field: String::new(),
         message: format!(
             "not UTF-8 (first bad byte at offset {})",
             e.utf8_error().valid_up_to()
         ),
-    })?;
-    parse(&text, &file)
+    })
 }
 
 /// Parses and validates configuration text; `file` names it in errors.
@@ -537,7 +566,14 @@ impl Settings {
             .sensor
             .validate()
             .map_err(|e| (FieldPath::at(&[key("links"), key("sensor")]), e.to_string()))?;
-        raw.operator
+        // The seams build their clients from the link sections: built once here (nothing
+        // connects yet), so a file `check-config` accepts is one `serve` can start with.
+        AnyRobot::from_config(&raw.links.robot, limits.clone())
+            .map_err(|e| (FieldPath::at(&[key("links"), key("robot")]), e.to_string()))?;
+        sensor::open(&raw.links.sensor)
+            .map_err(|e| (FieldPath::at(&[key("links"), key("sensor")]), e.to_string()))?;
+        let operator = raw
+            .operator
             .validate()
             .map_err(|e| (FieldPath::at(&[key("operator")]), e.to_string()))?;
         raw.sensor.extraction.validate().map_err(|e| {
@@ -587,6 +623,23 @@ impl Settings {
                 "name at least one parameter".into(),
             ));
         }
+        let robust = crate::solve::parse_robust(&raw.estimator.robust)
+            .map_err(|m| (FieldPath::at(&[key("estimator"), key("robust")]), m))?;
+        if raw.estimator.method != Method::Ml {
+            let ml_only = if robust != RobustLoss::None {
+                Some("robust")
+            } else if raw.estimator.estimate_jig {
+                Some("estimate_jig")
+            } else {
+                None
+            };
+            if let Some(field) = ml_only {
+                return Err((
+                    FieldPath::at(&[key("estimator"), key(field)]),
+                    "applies to method = \"ml\" only".into(),
+                ));
+            }
+        }
         if let Some(t) = raw.estimator.target_sensor_std_mm {
             if !noise_ok(t) {
                 return Err((
@@ -633,15 +686,20 @@ impl Settings {
             t_flange_sensor_nominal: raw.sensor.nominal.to_params(),
             fov: raw.sensor.fov,
             extraction: raw.sensor.extraction.clone(),
-            links: raw.links.clone(),
-            operator: raw.operator.clone(),
-            state_dir: raw.state.directory.clone(),
+            links: raw.links,
+            operator,
+            state_dir: raw.state.directory,
             noise: raw.noise,
             method: raw.estimator.method,
             params,
+            robust,
+            estimate_jig: raw.estimator.estimate_jig,
+            target_sensor_std_mm: raw.estimator.target_sensor_std_mm,
+            allow_poor_plan: raw.estimator.allow_poor_plan,
+            campaign: raw.campaign,
             campaigns,
-            sim: raw.sim.clone().unwrap_or_default(),
-            raw,
+            plan: raw.plan,
+            sim: raw.sim.unwrap_or_default(),
         })
     }
 }

@@ -5,14 +5,14 @@
 //! subscribers (a slow subscriber loses old events, it never slows the engine), and a watch of
 //! the latest status (reading status never waits for the engine).
 
-use super::api::{Command, EngineError, Event, Status};
+use super::api::{Command, EngineError, Event, Reply, Status};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
 /// One command with the place to put its answer.
 #[derive(Debug)]
 pub struct Request {
     pub command: Command,
-    pub reply: oneshot::Sender<Result<serde_json::Value, EngineError>>,
+    pub reply: oneshot::Sender<Result<Reply, EngineError>>,
 }
 
 /// The cheap, cloneable handle the operator server holds.
@@ -54,7 +54,7 @@ impl EngineHandle {
     }
 
     /// Sends a command and waits for its answer.
-    pub async fn call(&self, command: Command) -> Result<serde_json::Value, EngineError> {
+    pub async fn call(&self, command: Command) -> Result<Reply, EngineError> {
         let (reply, answer) = oneshot::channel();
         self.commands
             .send(Request { command, reply })

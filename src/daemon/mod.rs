@@ -4,6 +4,7 @@
 //! - [`handle`]: the channel between the operator server and the engine.
 //! - [`config`]: the TOML configuration, parsed then validated.
 //! - [`store`]: the state directory: campaigns, calibrations, the active calibration.
+//! - [`records`]: the typed records it keeps (campaign, result, calibration).
 //! - [`atomic`]: crash-safe file replacement used by every persisted file.
 //! - [`plan`]: the pose planner on a configured campaign (`scpcal plan`, preflight, generated poses).
 pub mod api;
@@ -14,5 +15,6 @@ pub mod handle;
 pub mod identify;
 pub mod operator;
 pub mod plan;
+pub mod records;
 pub mod service;
 pub mod store;

@@ -50,7 +50,7 @@ impl CampaignPlan {
     /// The preflight verdict: a reason to refuse the campaign, unless overridden.
     pub fn refusal(&self, settings: &Settings) -> Option<String> {
         let warning = self.file.prediction.warning.clone()?;
-        (!settings.raw.estimator.allow_poor_plan)
+        (!settings.allow_poor_plan)
             .then(|| format!("{warning} (set estimator.allow_poor_plan = true to measure anyway)"))
     }
 }
@@ -96,7 +96,7 @@ fn base_request(settings: &Settings) -> PlanRequest {
             joint_sigma_rad: settings.noise.joint_sigma_deg.to_radians(),
         },
         params: settings.params.clone(),
-        options: settings.raw.plan.clone(),
+        options: settings.plan.clone(),
         identifiability: IdentifiabilityOptions::default(),
         placements: Vec::new(),
     }
@@ -195,7 +195,7 @@ fn finish(
                 joint_sigma_deg: settings.noise.joint_sigma_deg,
             },
             sources,
-            target_sensor_std_mm: settings.raw.estimator.target_sensor_std_mm,
+            target_sensor_std_mm: settings.target_sensor_std_mm,
         },
     );
     Ok(CampaignPlan { plan, file })

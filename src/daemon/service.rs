@@ -8,7 +8,7 @@ use super::engine::{Devices, Engine};
 use super::handle::EngineHandle;
 use super::operator;
 use super::store::{Store, StoreError};
-use crate::devices::robot::{AnyRobot, MotionLimits};
+use crate::devices::robot::AnyRobot;
 use crate::devices::sensor;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -50,19 +50,25 @@ fn notify(state: &[sd_notify::NotifyState]) {
 
 /// Loads everything and runs until SIGTERM or SIGINT.
 pub async fn serve(config_path: &Path) -> Result<(), ServeError> {
-    let text = std::fs::read_to_string(config_path).map_err(|e| ConfigError::Read {
-        file: config_path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    let settings = Arc::new(config::parse(&text, &config_path.display().to_string())?);
     let (shutdown_tx, shutdown_rx) = watch::channel(false);
     let signals = tokio::spawn(async move {
         wait_for_signal().await;
         let _ = shutdown_tx.send(true);
     });
-    let result = run(settings, text, shutdown_rx).await;
+    let result = serve_until(config_path, shutdown_rx).await;
     signals.abort();
     result
+}
+
+/// [`serve`] with its shutdown trigger supplied. The file is read and validated by
+/// [`config::load`], the very function `check-config` uses, so both accept the same files.
+pub async fn serve_until(
+    config_path: &Path,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(), ServeError> {
+    let text = config::load_text(config_path)?;
+    let settings = Arc::new(config::parse(&text, &config_path.display().to_string())?);
+    run(settings, text, shutdown).await
 }
 
 /// The service proper, with its shutdown trigger supplied (tests and `demo` use their own).
@@ -89,19 +95,11 @@ pub async fn run_on(
     shutdown: watch::Receiver<bool>,
 ) -> Result<(), ServeError> {
     let store = Store::open(&settings.state_dir)?;
-    let limits = MotionLimits {
-        joint_min_deg: settings.limits.joint_min_deg.clone(),
-        joint_max_deg: settings.limits.joint_max_deg.clone(),
-        max_speed_pct: settings.limits.max_speed_pct,
-    };
-    let robot = AnyRobot::from_config(&settings.links.robot, limits)
+    let robot = AnyRobot::from_config(&settings.links.robot, settings.limits.clone())
         .map_err(|e| ServeError::Setup(format!("links.robot: {e}")))?;
     let sensor = sensor::open(&settings.links.sensor)
         .map_err(|e| ServeError::Setup(format!("links.sensor: {e}")))?;
-    let operator_settings = settings
-        .operator
-        .validate()
-        .map_err(|e| ServeError::Setup(format!("operator: {e}")))?;
+    let operator_settings = settings.operator.clone();
     let listen = listener
         .local_addr()
         .map(|a| a.to_string())

@@ -17,86 +17,13 @@
 
 use super::api::Phase;
 use super::atomic::{create_dir_durable, write_atomic, StoreIoError};
-use serde::{Deserialize, Serialize};
+pub use super::records::{
+    CalibrationRecord, CampaignRecord, PlannedPlacement, ResultFile, SkippedPose,
+};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
-
-/// Progress of one campaign, as `campaign.json` stores it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CampaignRecord {
-    pub format: String,
-    pub id: String,
-    /// The `[campaigns.NAME]` section it was started from.
-    pub name: String,
-    pub created_unix_s: u64,
-    pub phase: Phase,
-    pub reason: Option<String>,
-    /// Placement being measured (0-based).
-    pub placement: usize,
-    /// The planned poses per placement, joint readings in degrees.
-    pub plan: Vec<PlannedPlacement>,
-    /// Poses given up after their retakes (sample id and reason).
-    pub skipped: Vec<SkippedPose>,
-    /// Poses that already paused the campaign for failing the quality gate: if they fail again
-    /// after the operator resumed, they are skipped, not paused on (sample ids).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub gate_paused: Vec<String>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlannedPlacement {
-    pub name: String,
-    pub poses_deg: Vec<Vec<f64>>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SkippedPose {
-    pub id: String,
-    pub reason: String,
-}
-
-impl CampaignRecord {
-    pub const FORMAT: &'static str = "scpcal.campaign/1";
-
-    /// The sample id of pose `pose` (0-based) of placement `placement`: `A-01`, `A-02`, ...
-    pub fn sample_id(&self, placement: usize, pose: usize) -> String {
-        format!("{}-{:02}", self.plan[placement].name, pose + 1)
-    }
-
-    pub fn planned(&self) -> usize {
-        self.plan.iter().map(|p| p.poses_deg.len()).sum()
-    }
-}
-
-/// An accepted calibration, as `calibrations/<id>.json` and `active.json` store it
-/// (`protocol/calibration.md`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CalibrationRecord {
-    pub format: String,
-    pub id: String,
-    pub campaign: String,
-    pub accepted_unix_s: u64,
-    /// Always `trans-rz-ry-rx`.
-    pub pose_convention: String,
-    /// The identified `t_flange_sensor`, mm and degrees.
-    pub t_flange_sensor: crate::core::pose::Pose6,
-    /// Its standard deviations, where the estimator gives them.
-    pub t_flange_sensor_std: Option<crate::core::pose::Pose6>,
-    /// The identified robot (mm, degrees), when kinematic parameters were identified.
-    pub robot: Option<serde_json::Value>,
-    /// The estimator and its headline figures, as the result reported them.
-    pub method: String,
-    pub summary: serde_json::Value,
-}
-
-impl CalibrationRecord {
-    pub const FORMAT: &'static str = "scpcal.calibration/1";
-}
 
 /// A storage failure or a corrupt file.
 #[derive(Debug, thiserror::Error)]
@@ -285,21 +212,33 @@ impl Store {
         }
     }
 
-    pub fn save_result(
-        &self,
-        id: &str,
-        result: &serde_json::Value,
-        report: &str,
-    ) -> Result<(), StoreError> {
-        let dir = self.campaign_dir(id);
+    /// Stores a campaign's result (`result.json`) and its text report (`report.txt`).
+    pub fn save_result(&self, result: &ResultFile) -> Result<(), StoreError> {
+        let dir = self.campaign_dir(&result.campaign);
         write_json(&dir.join("result.json"), result)?;
-        Ok(write_atomic(&dir.join("report.txt"), report.as_bytes())?)
+        Ok(write_atomic(
+            &dir.join("report.txt"),
+            result.report.to_text().as_bytes(),
+        )?)
     }
 
-    pub fn load_result(&self, id: &str) -> Result<Option<serde_json::Value>, StoreError> {
+    /// A campaign's result, or `None` before its identification; a file of another format
+    /// (an older daemon's) is named as such.
+    pub fn load_result(&self, id: &str) -> Result<Option<ResultFile>, StoreError> {
         let path = self.campaign_dir(id).join("result.json");
         if !path.is_file() {
             return Ok(None);
+        }
+        let value: serde_json::Value = read_json(&path)?;
+        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != ResultFile::FORMAT {
+            return Err(StoreError::Corrupt {
+                path,
+                message: format!(
+                    "format `{format}` is not `{}` (written by another version?)",
+                    ResultFile::FORMAT
+                ),
+            });
         }
         read_json(&path).map(Some)
     }
@@ -410,8 +349,8 @@ mod tests {
             },
             t_flange_sensor_std: None,
             robot: None,
-            method: "ml".into(),
-            summary: serde_json::json!({}),
+            method: crate::solve::Method::Ml,
+            summary: None,
         }
     }
 

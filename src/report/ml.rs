@@ -7,13 +7,13 @@ use crate::core::identify::observability::{Conditioning, HeldReason};
 use crate::core::identify::validation::PlacementPrediction;
 use crate::core::jig::StringId;
 use crate::core::pose::Pose6;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::{self, Write as _};
 
 /// Standard deviations of a six-number pose (`x y z` mm, `rx ry rz` degrees); `None` for a
 /// component that was not estimated.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseStd {
     pub x: Option<f64>,
     pub y: Option<f64>,
@@ -43,28 +43,28 @@ impl PoseStd {
 }
 
 /// One identified (non-nuisance) parameter.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MlParameter {
     pub name: String,
     /// `mm` or `deg`.
-    pub unit: &'static str,
+    pub unit: String,
     pub nominal: f64,
     pub identified: f64,
     pub std: f64,
 }
 
 /// One parameter held at nominal.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeldReport {
     pub name: String,
     /// `not_selected`, `no_effect`, `not_identifiable` or `weakly_determined`.
-    pub kind: &'static str,
+    pub kind: String,
     /// The reason in words.
     pub reason: String,
 }
 
 /// Conditioning of the whitened Jacobian with unit-norm columns.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConditioningReport {
     pub unknowns: usize,
     pub rows: usize,
@@ -86,7 +86,7 @@ impl From<&Conditioning> for ConditioningReport {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConditioningBeforeAfter {
     /// Every candidate unknown at the start values.
     pub before: ConditioningReport,
@@ -94,7 +94,7 @@ pub struct ConditioningBeforeAfter {
     pub after: ConditioningReport,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CorrelationReport {
     pub a: String,
     pub b: String,
@@ -102,7 +102,7 @@ pub struct CorrelationReport {
 }
 
 /// One jig placement's estimated pose.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JigPoseReport {
     pub placement: String,
     /// `t_base_jig` (trans-rz-ry-rx, mm/deg).
@@ -112,20 +112,20 @@ pub struct JigPoseReport {
 }
 
 /// One sample's fit.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MlSampleResidual {
     pub id: String,
     pub placement: String,
     pub rms_mm: f64,
     /// Measured minus predicted `[y, z]` per string (keys `A`, `Bp`, `B`, `Cp`, `C`), mm.
-    pub per_string_mm: BTreeMap<&'static str, [f64; 2]>,
+    pub per_string_mm: BTreeMap<String, [f64; 2]>,
     /// Squared whitened residual (10 coordinates; about 10 for a sample that fits the noise).
     pub whitened_sq: f64,
     /// Robust weight (1 without a robust loss).
     pub weight: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutlierReport {
     pub id: String,
     pub placement: String,
@@ -134,7 +134,7 @@ pub struct OutlierReport {
     pub rms_mm: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PredictionReport {
     pub placement: String,
     pub samples: usize,
@@ -146,13 +146,13 @@ pub struct PredictionReport {
     pub error: Option<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NoiseReport {
     pub sensor_sigma_mm: f64,
     pub joint_sigma_deg: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MlSolverReport {
     pub passes: usize,
     pub iterations: usize,
@@ -160,7 +160,7 @@ pub struct MlSolverReport {
 }
 
 /// Everything the ML estimator adds to a solve report.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MlSection {
     /// Std of the identified `t_flange_sensor` (the report's `sensor`).
     pub sensor_std: PoseStd,
@@ -205,7 +205,7 @@ impl MlSection {
                 let (nominal, identified, std) = e.edge();
                 MlParameter {
                     name: e.name.clone(),
-                    unit: if e.unknown.is_angle() { "deg" } else { "mm" },
+                    unit: if e.unknown.is_angle() { "deg" } else { "mm" }.into(),
                     nominal,
                     identified,
                     std,
@@ -240,7 +240,7 @@ impl MlSection {
                     .iter()
                     .map(|id| {
                         let v = r.per_string_mm[id.index()];
-                        (id.key(), [v.x, v.y])
+                        (id.key().to_string(), [v.x, v.y])
                     })
                     .collect(),
                 whitened_sq: r.whitened_sq,
@@ -274,7 +274,7 @@ impl MlSection {
                 .iter()
                 .map(|h| HeldReport {
                     name: h.name.clone(),
-                    kind: held_kind(&h.reason),
+                    kind: held_kind(&h.reason).into(),
                     reason: h.reason.to_string(),
                 })
                 .collect(),

@@ -6,6 +6,7 @@
 use super::daemon_harness::*;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::operator::ClientError;
+use scpcal::daemon::store::CalibrationRecord;
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::time::Duration;
@@ -81,9 +82,38 @@ async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &Daemon) -> 
 async fn a_full_campaign_over_tcp_finds_the_true_sensor_pose() {
     let cell = start_cell(3000.0, false).await;
     let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut raw = config(&cell, dir.path(), RobotLink::Tcp);
+    // A kinematic parameter as well, which the accepted calibration must carry.
+    raw.estimator.params.push("alpha4".into());
+    let daemon = Daemon::start(raw).await;
     full_campaign(&cell, &daemon).await;
     daemon.stop().await;
+
+    let active: CalibrationRecord =
+        serde_json::from_slice(&std::fs::read(dir.path().join("active.json")).unwrap()).unwrap();
+    let robot = active
+        .robot
+        .expect("active.json names the identified robot parameters");
+    assert_eq!(robot.len(), 1, "{robot:?}");
+    let alpha4 = &robot[0];
+    assert_eq!(
+        (alpha4.name.as_str(), alpha4.unit.as_str()),
+        ("alpha4", "deg")
+    );
+    let truth = cell.truth().robot[3].alpha;
+    assert!(
+        (alpha4.value - truth).abs() < 0.3,
+        "alpha4 {} vs true {truth}",
+        alpha4.value
+    );
+    assert!(alpha4.std.is_some_and(|s| s > 0.0 && s < 0.3), "{alpha4:?}");
+    let summary = active.summary.expect("active.json has the summary");
+    assert!(summary.samples_used >= 18, "{summary:?}");
+    assert!(
+        summary.rms_mm.is_some_and(|r| r > 0.0 && r < 0.2),
+        "{summary:?}"
+    );
+    assert!(active.t_flange_sensor_std.is_some());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -658,4 +688,64 @@ async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
         "verify stopped for good"
     );
     daemon.stop().await;
+}
+
+/// `check-config` and `serve` accept exactly the same files: each of a set of good and bad
+/// files is fed to both (serve with its shutdown already asked for, so a good file starts and
+/// stops at once). The joint limit beyond the robot client's cap is one `serve` used to refuse
+/// after `check-config` had passed it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_config_and_serve_accept_the_same_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let good = EXAMPLE
+        .replacen("listen = \"127.0.0.1:7411\"", "listen = \"127.0.0.1:0\"", 1)
+        .replacen(
+            "directory = \"/var/lib/scpcal\"",
+            &format!("directory = {:?}", state.display().to_string()),
+            1,
+        );
+    assert_ne!(good, EXAMPLE, "the example changed: update this test");
+    let cases = [
+        ("good", good.clone(), true),
+        (
+            "unknown key",
+            good.replacen("[state]\n", "[state]\ncolour = 1\n", 1),
+            false,
+        ),
+        (
+            "limit beyond the client's cap",
+            good.replacen("joint_max_deg = [170.0,", "joint_max_deg = [1e9,", 1)
+                .replacen("joint_min_deg = [-170.0,", "joint_min_deg = [-1e9,", 1),
+            false,
+        ),
+        (
+            "non-loopback without a token",
+            good.replacen("listen = \"127.0.0.1:0\"", "listen = \"0.0.0.0:0\"", 1),
+            false,
+        ),
+        (
+            "robust loss for the seed",
+            good.replacen("method = \"ml\"", "method = \"seed\"", 1)
+                .replacen("robust = \"none\"", "robust = \"huber:2\"", 1),
+            false,
+        ),
+    ];
+    for (name, text, expected) in cases {
+        let path = dir.path().join("scpcal.toml");
+        std::fs::write(&path, &text).unwrap();
+        let mut out = Vec::new();
+        let checked = scpcal::cli::daemon::check_config(
+            &scpcal::cli::daemon::CheckConfigArgs { file: path.clone() },
+            &mut out,
+        );
+        let (_stop, stopped) = tokio::sync::watch::channel(true);
+        let served = scpcal::daemon::service::serve_until(&path, stopped).await;
+        assert_eq!(
+            checked.is_ok(),
+            expected,
+            "{name}: check-config {checked:?}"
+        );
+        assert_eq!(served.is_ok(), expected, "{name}: serve {served:?}");
+    }
 }

@@ -492,7 +492,8 @@ fn ready_address(line: &str) -> Option<SocketAddr> {
 
 /// The result's sensor pose, from a `result` reply.
 pub fn result_sensor(result: &Value) -> scpcal::core::pose::Pose6 {
-    serde_json::from_value(result["result"]["sensor"].clone()).expect("result has a sensor pose")
+    serde_json::from_value(result["result"]["report"]["sensor"].clone())
+        .expect("result has a sensor pose")
 }
 
 /// Writes a figure the robustness tests measured to `target/<name>` (next to Cargo's test

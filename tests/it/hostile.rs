@@ -395,7 +395,8 @@ async fn hostile_clients_leave_a_running_campaign_alone() {
         dataset_text(&attacked, &outcome),
         dataset_text(&undisturbed, &reference)
     );
-    let sensor = |o: &Outcome| o.result.as_ref().expect("result")["result"]["sensor"].clone();
+    let sensor =
+        |o: &Outcome| o.result.as_ref().expect("result")["result"]["report"]["sensor"].clone();
     assert_eq!(sensor(&outcome), sensor(&reference));
     assert!(sensor(&outcome)["x"].is_number(), "{}", sensor(&outcome));
 

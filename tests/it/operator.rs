@@ -79,17 +79,21 @@ fn sensor_pose() -> Value {
     json!({"x": 1.52, "y": -2.31, "z": 150.04, "rx": 0.12, "ry": -0.45, "rz": 90.02})
 }
 
-/// The shapes the campaign engine answers `result` and `history` with.
+/// The shapes the campaign engine answers `result` and `history` with: a real solve report
+/// (of the simulated cell's dataset) with the sensor pose set to [`sensor_pose`].
 fn sample_result() -> Value {
-    json!({
-        "campaign": "c-0001",
-        "result": {
-            "sensor": sensor_pose(),
-            "sensor_std": {"x": 0.01, "y": 0.01, "z": 0.02, "rx": 0.002, "ry": 0.002, "rz": 0.003},
-            "method": "ml",
-            "summary": {"rms_mm": 0.04},
-        },
-    })
+    static REPORT: std::sync::OnceLock<scpcal::solve::SolveReport> = std::sync::OnceLock::new();
+    let report = REPORT.get_or_init(|| {
+        let cell = scpcal::core::sim::SimCell::new(&Default::default()).expect("default cell");
+        let dataset = scpcal::format::dataset::Dataset::new(cell.seeded_dataset().expect("data"));
+        let mut report = scpcal::solve::solve(&dataset, &Default::default())
+            .expect("solves")
+            .report;
+        report.sensor = serde_json::from_value(sensor_pose()).expect("a pose");
+        report
+    });
+    let result = scpcal::daemon::records::ResultFile::new("c-0001".into(), report.clone());
+    json!({"campaign": "c-0001", "result": result})
 }
 
 fn calibration(id: &str, campaign: &str) -> Value {
@@ -103,7 +107,7 @@ fn calibration(id: &str, campaign: &str) -> Value {
         "t_flange_sensor_std": null,
         "robot": null,
         "method": "ml",
-        "summary": {"rms_mm": 0.04},
+        "summary": null,
     })
 }
 
@@ -171,7 +175,15 @@ impl EngineSide {
         });
     }
 
-    fn answer(&self, command: Command) -> Result<Value, EngineError> {
+    /// The answer in the engine's typed form, from the wire shape (so a shape the engine would
+    /// not send fails here).
+    fn answer(&self, command: Command) -> Result<scpcal::daemon::api::Reply, EngineError> {
+        let wire = self.answer_json(command.clone())?;
+        Ok(scpcal::daemon::api::Reply::from_wire(&command, wire)
+            .unwrap_or_else(|e| panic!("the fake engine's answer to {command:?}: {e}")))
+    }
+
+    fn answer_json(&self, command: Command) -> Result<Value, EngineError> {
         let phase = self.campaign().map(|c| c.phase);
         match command {
             Command::Status => Err(EngineError::Invalid(
@@ -214,7 +226,7 @@ impl EngineSide {
                     });
                     self.set_phase(Phase::Measuring);
                     self.run_placement();
-                    Ok(Value::Null)
+                    Ok(json!({ "placement": self.campaign().map(|c| c.placement_name) }))
                 }
                 other => Err(EngineError::WrongPhase(format!(
                     "continue: the campaign is {other:?}"
@@ -227,7 +239,7 @@ impl EngineSide {
             Command::Resume => match phase {
                 Some(Phase::Paused | Phase::Interrupted) => {
                     self.set_phase(Phase::Measuring);
-                    Ok(Value::Null)
+                    Ok(json!({ "phase": "preflight" }))
                 }
                 other => Err(EngineError::WrongPhase(format!(
                     "resume: the campaign is {other:?}"
@@ -241,12 +253,15 @@ impl EngineSide {
                 "calibration": "cal-0003",
                 "t_flange_sensor": sensor_pose(),
             })),
-            Command::Reject => Ok(Value::Null),
+            Command::Reject => Ok(json!({ "rejected": true })),
             Command::History => Ok(json!({
                 "active": "cal-0002",
                 "calibrations": [calibration("cal-0002", "c-0002"), calibration("cal-0001", "c-0001")],
             })),
-            Command::Rollback { calibration } if calibration == "cal-0001" => Ok(Value::Null),
+            Command::Rollback { calibration } if calibration == "cal-0001" => Ok(json!({
+                "active": "cal-0001",
+                "t_flange_sensor": sensor_pose(),
+            })),
             Command::Rollback { calibration } => {
                 Err(EngineError::NotFound(format!("calibration {calibration}")))
             }
@@ -254,7 +269,11 @@ impl EngineSide {
                 "placement": placement,
                 "joints_deg": [0.0, -30.0, 60.0, 0.0, 45.0, 0.0],
             })),
-            Command::Verify => Ok(json!({ "rms_mm": 0.04 })),
+            Command::Verify => Ok(json!({
+                "calibration": "cal-0002",
+                "poses": 3,
+                "max_deviation_mm": 0.04,
+            })),
         }
     }
 
@@ -431,7 +450,7 @@ async fn every_command_round_trips_through_the_engine() {
     engine.set_phase(Phase::WaitingForJig);
     assert_eq!(
         client.call(Command::Continue).await.expect("continue"),
-        Value::Null
+        json!({"placement": "P2"})
     );
     assert_eq!(
         refused_code(client.call(Command::Resume).await),
@@ -447,7 +466,7 @@ async fn every_command_round_trips_through_the_engine() {
         .expect("teach");
     assert_eq!(teach["placement"], "P2");
     assert_eq!(
-        client.call(Command::Verify).await.expect("verify")["rms_mm"],
+        client.call(Command::Verify).await.expect("verify")["max_deviation_mm"],
         0.04
     );
     let aborted = client.call(Command::Abort).await.expect("abort");
@@ -456,7 +475,7 @@ async fn every_command_round_trips_through_the_engine() {
         .call(Command::Result { campaign: None })
         .await
         .expect("result");
-    assert_eq!(result["result"]["sensor"]["z"], 150.04);
+    assert_eq!(result["result"]["report"]["sensor"]["z"], 150.04);
     assert_eq!(
         refused_code(
             client

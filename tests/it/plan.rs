@@ -227,8 +227,8 @@ fn every_planned_pose_is_inside_the_limits_and_predicted_visible() {
         (Criterion::A, Objective::ScpAndKinematics, true),
     ] {
         let mut s = base.clone();
-        s.raw.plan.criterion = criterion;
-        s.raw.plan.objective = objective;
+        s.plan.criterion = criterion;
+        s.plan.objective = objective;
         if all_joints {
             s.params.extend(
                 s.robot_nominal
@@ -249,7 +249,7 @@ fn every_planned_pose_is_inside_the_limits_and_predicted_visible() {
         let planned = plan_campaign(s, "planned", None, None, "offline").unwrap();
         let (request, sources) = campaign_request(s, "planned", None, None).unwrap();
         assert!(sources.iter().all(|s| *s == JigPoseSource::SimulatedCell));
-        let margin = shrunk_fov(&s.fov, s.raw.plan.fov_margin_mm, s.raw.plan.string_margin);
+        let margin = shrunk_fov(&s.fov, s.plan.fov_margin_mm, s.plan.string_margin);
         for (p, r) in planned.plan.placements.iter().zip(&request.placements) {
             assert_eq!(p.poses_rad.len(), 7);
             assert_eq!(
@@ -318,8 +318,8 @@ fn bad_inputs_get_named_errors() {
 
     // No feasible candidate: a margin that no view can keep.
     let mut s = settings();
-    s.raw.plan.fov_margin_mm = 70.0;
-    s.raw.plan.draws_per_candidate = 2;
+    s.plan.fov_margin_mm = 70.0;
+    s.plan.draws_per_candidate = 2;
     let e = plan_campaign(&s, "planned", None, None, "offline").unwrap_err();
     assert!(
         matches!(
@@ -582,6 +582,15 @@ mod daemon {
             record.skipped
         );
         assert!(record.skipped.len() <= 1, "{:?}", record.skipped);
+
+        // Verify where the jig was left measures that placement's planned poses, not its
+        // taught pose alone (which made a spread of exactly 0).
+        let mut control = OperatorClient::connect(&running.addr).await.unwrap();
+        control.call(Command::Accept).await.unwrap();
+        let checked = control.call(Command::Verify).await.unwrap();
+        assert_eq!(checked["poses"], 3, "{checked}");
+        let spread = checked["max_deviation_mm"].as_f64().unwrap();
+        assert!(spread > 0.0 && spread < 1.0, "spread {spread} mm");
         running.stop().await;
     }
 

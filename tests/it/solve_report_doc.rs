@@ -4,10 +4,10 @@
 
 use super::dataset_doc::fenced_blocks;
 use nalgebra::Vector2;
-use scpcal::cli::report::Method;
 use scpcal::cli::solve::{solve, SolveArgs};
 use scpcal::core::sim::{SimCell, SimConfig};
 use scpcal::format::dataset::to_json_string;
+use scpcal::solve::Method;
 use serde_json::Value;
 use std::io::Write;
 
@@ -79,7 +79,7 @@ fn protocol_example_has_the_fields_of_a_real_report() {
         robust: None,
         estimate_jig: false,
     };
-    let real = serde_json::to_value(solve(&args).unwrap()).unwrap();
+    let real = serde_json::to_value(solve(&args).unwrap().report).unwrap();
     for key in ["skipped_samples", "outliers", "held"] {
         assert!(
             !real[key].as_array().unwrap().is_empty(),

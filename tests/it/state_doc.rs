@@ -18,6 +18,11 @@ fn every_example_parses() {
     let cal: CalibrationRecord = serde_json::from_str(blocks[0]).unwrap();
     assert_eq!(cal.format, CalibrationRecord::FORMAT);
     assert_eq!(cal.pose_convention, "trans-rz-ry-rx");
+    let robot = cal
+        .robot
+        .expect("the example shows an identified robot parameter");
+    assert!(robot.iter().all(|p| p.std.is_some() && !p.name.is_empty()));
+    assert!(cal.summary.is_some(), "the example shows a summary");
     let campaign: CampaignRecord = serde_json::from_str(blocks[1]).unwrap();
     assert_eq!(campaign.format, CampaignRecord::FORMAT);
     assert_eq!(campaign.sample_id(0, 2), "A-03");

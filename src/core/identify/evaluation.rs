@@ -16,10 +16,10 @@ use crate::core::data::CalibrationData;
 use crate::core::pose::{Iso3, PoseParams};
 use crate::core::robot::{KinematicsError, RobotModel};
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One sample in the evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleEvaluation {
     pub id: String,
     /// Jig origin in `{B}`, mm.
@@ -35,7 +35,7 @@ pub struct SampleEvaluation {
 }
 
 /// One placement in the evaluation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlacementEvaluation {
     pub name: String,
     pub mean_distance_mm: f64,
@@ -47,7 +47,7 @@ pub struct PlacementEvaluation {
 }
 
 /// The evaluation of one robot model and SCP on a dataset.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     /// Placements with at least one sample, in dataset order.
     pub placements: Vec<PlacementEvaluation>,

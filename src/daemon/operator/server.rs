@@ -388,7 +388,10 @@ impl Connection {
         let name = command.name();
         let limit = self.shared.settings.engine_timeout;
         match timeout(limit, self.shared.engine.call(command)).await {
-            Ok(Ok(result)) => Reply::success(id, result),
+            Ok(Ok(result)) => match serde_json::to_value(&result) {
+                Ok(result) => Reply::success(id, result),
+                Err(e) => Reply::failure(id, WireError::new(ErrorCode::Internal, e.to_string())),
+            },
             Ok(Err(error)) => Reply::failure(id, (&error).into()),
             Err(_) => {
                 tracing::warn!(cmd = name, "engine did not answer within {limit:?}");

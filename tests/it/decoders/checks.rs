@@ -264,9 +264,7 @@ pub fn config(data: &[u8]) {
     match config::parse(text, FILE) {
         Ok(settings) => {
             // A valid file names a default campaign that exists.
-            assert!(settings
-                .campaigns
-                .contains_key(&settings.raw.campaign.default));
+            assert!(settings.campaigns.contains_key(&settings.campaign.default));
         }
         Err(e) => {
             assert_error_text(&e, "config");

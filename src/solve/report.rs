@@ -1,5 +1,6 @@
-//! The solve report: one serializable struct that `--json` prints as is and the human report is
-//! rendered from, so both always say the same thing. Units at this edge: mm and degrees.
+//! The solve report: one serializable struct that `scpcal solve --json` prints as is, the
+//! daemon stores inside `result.json`, and the human report is rendered from, so all three
+//! always say the same thing. Units at this edge: mm and degrees; poses `trans-rz-ry-rx`.
 //!
 //! Method-specific figures go in their own optional fields (the ML estimator adds standard
 //! deviations and its own solver figures the same way) so a reader of the JSON can rely on
@@ -11,14 +12,18 @@ use crate::core::identify::seed::SeedResult;
 use crate::core::identify::ParamId;
 use crate::core::pose::{Pose6, POSE_CONVENTION};
 use crate::core::robot::RobotModel;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::{self, Write as _};
 
 /// The estimator that produced a report.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+///
+/// The one method type of the project: `scpcal solve --method`, the configuration's
+/// `[estimator] method` and every report name it the same way (`ml`, `seed`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Maximum likelihood in the sensor's own measurements (the default).
+    #[default]
     Ml,
     /// The seed paper's jig-origin differencing (Section 2).
     Seed,
@@ -34,19 +39,23 @@ impl Method {
 }
 
 /// Everything `scpcal solve` reports.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SolveReport {
     /// The dataset file, as given on the command line.
     pub dataset: String,
     pub method: Method,
     /// The convention of `sensor` and `sensor_nominal`.
-    pub pose_convention: &'static str,
+    pub pose_convention: String,
     /// The identified `t_flange_sensor` (mm, degrees).
     pub sensor: Pose6,
     /// The nominal `t_flange_sensor` from the dataset.
     pub sensor_nominal: Pose6,
     /// Every estimated parameter, nominal against identified.
     pub parameters: Vec<ParameterReport>,
+    /// The identified kinematic parameters alone (empty when only the SCP was estimated).
+    pub robot: Vec<IdentifiedParameter>,
+    /// The headline figures.
+    pub summary: ResultSummary,
     pub samples_total: usize,
     pub samples_used: usize,
     /// Samples left out because their jig pose could not be computed.
@@ -63,19 +72,51 @@ pub struct SolveReport {
 }
 
 /// One estimated parameter at the edge.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParameterReport {
     /// `sensor.x` ... `sensor.rz`, or a kinematic name (`theta4`, `d1`, `a2`, `alpha3`).
     pub name: String,
     /// `mm` or `deg`.
-    pub unit: &'static str,
+    pub unit: String,
     pub nominal: f64,
     pub identified: f64,
     pub change: f64,
 }
 
+/// One identified kinematic parameter of the robot, as `active.json` carries it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentifiedParameter {
+    /// `theta4`, `d1`, `a2`, `alpha3` (1-based joints, standard or modified DH as configured).
+    pub name: String,
+    /// `mm` or `deg`.
+    pub unit: String,
+    pub nominal: f64,
+    pub value: f64,
+    /// Standard deviation (same unit), `null` when the estimator gives none (seed).
+    pub std: Option<f64>,
+}
+
+/// The headline figures of a solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResultSummary {
+    pub samples_used: usize,
+    pub samples_total: usize,
+    /// Seed Fig. 5: the largest distance deviation from its placement's mean, mm, with the
+    /// nominal model and with the identified one.
+    pub max_distance_deviation_before_mm: f64,
+    pub max_distance_deviation_after_mm: f64,
+    /// The largest 3-D jig-origin deviation with the identified model, mm.
+    pub max_origin_deviation_after_mm: f64,
+    /// ML only: RMS of the measured-minus-predicted coordinates, mm.
+    pub rms_mm: Option<f64>,
+    /// ML only: expected (RMS) error of the sensor origin on the flange, mm.
+    pub sensor_origin_error_mm: Option<f64>,
+}
+
 /// A sample that did not take part, and why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkippedSample {
     pub id: String,
     pub placement: String,
@@ -83,7 +124,7 @@ pub struct SkippedSample {
 }
 
 /// How the iteration went.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SolverReport {
     pub iterations: usize,
     pub converged: bool,
@@ -98,14 +139,14 @@ pub struct SolverReport {
 }
 
 /// The same evaluation for the nominal and the identified model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BeforeAfter {
     pub before: Evaluation,
     pub after: Evaluation,
 }
 
 /// One sample's residual after calibration.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleResidual {
     pub id: String,
     pub placement: String,
@@ -115,7 +156,7 @@ pub struct SampleResidual {
 }
 
 /// Each sample's jig-origin deviation from its placement's mean, from an evaluation.
-pub(super) fn residuals_of(after: &Evaluation) -> Vec<SampleResidual> {
+pub(crate) fn residuals_of(after: &Evaluation) -> Vec<SampleResidual> {
     after
         .placements
         .iter()
@@ -145,7 +186,49 @@ pub fn edge_value(p: ParamId, robot: &RobotModel, sensor: &Pose6) -> f64 {
     }
 }
 
+impl ResultSummary {
+    /// The figures of a solve on `samples_used` of `samples_total` samples.
+    pub fn new(
+        samples_used: usize,
+        samples_total: usize,
+        evaluation: &BeforeAfter,
+        ml: Option<&crate::report::ml::MlSection>,
+    ) -> Self {
+        ResultSummary {
+            samples_used,
+            samples_total,
+            max_distance_deviation_before_mm: evaluation.before.max_distance_deviation_mm,
+            max_distance_deviation_after_mm: evaluation.after.max_distance_deviation_mm,
+            max_origin_deviation_after_mm: evaluation.after.max_origin_deviation_mm,
+            rms_mm: ml.map(|m| m.rms_mm),
+            sensor_origin_error_mm: ml.map(|m| m.sensor_origin_error_mm),
+        }
+    }
+}
+
 impl SolveReport {
+    /// The identified sensor pose's standard deviations, when the estimator gave all six.
+    pub fn sensor_std(&self) -> Option<Pose6> {
+        let s = &self.ml.as_ref()?.sensor_std;
+        Some(Pose6 {
+            x: s.x?,
+            y: s.y?,
+            z: s.z?,
+            rx: s.rx?,
+            ry: s.ry?,
+            rz: s.rz?,
+        })
+    }
+
+    /// One line for events and logs: the identified sensor pose.
+    pub fn one_line(&self) -> String {
+        let s = &self.sensor;
+        format!(
+            "sensor x {:.3} y {:.3} z {:.3} mm, rx {:.4} ry {:.4} rz {:.4} deg",
+            s.x, s.y, s.z, s.rx, s.ry, s.rz
+        )
+    }
+
     /// Builds the report of a seed solve on `data` (the samples that were used).
     pub fn from_seed(
         dataset: String,
@@ -165,21 +248,36 @@ impl SolveReport {
                 let identified = edge_value(*p, &result.robot, &sensor);
                 ParameterReport {
                     name: p.to_string(),
-                    unit: p.unit(),
+                    unit: p.unit().into(),
                     nominal,
                     identified,
                     change: identified - nominal,
                 }
             })
             .collect();
+        let robot = result
+            .params
+            .iter()
+            .filter(|p| matches!(p, ParamId::Kin(_)))
+            .map(|p| IdentifiedParameter {
+                name: p.to_string(),
+                unit: p.unit().into(),
+                nominal: edge_value(*p, &data.robot_nominal, &sensor_nominal),
+                value: edge_value(*p, &result.robot, &sensor),
+                std: None,
+            })
+            .collect();
         let residuals = residuals_of(&evaluation.after);
+        let summary = ResultSummary::new(data.samples.len(), samples_total, &evaluation, None);
         SolveReport {
             dataset,
             method: Method::Seed,
-            pose_convention: POSE_CONVENTION,
+            pose_convention: POSE_CONVENTION.into(),
             sensor,
             sensor_nominal,
             parameters,
+            robot,
+            summary,
             samples_total,
             samples_used: data.samples.len(),
             skipped_samples,

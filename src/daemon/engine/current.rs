@@ -1,0 +1,101 @@
+//! The campaign in memory (mirrors of `campaign.json` and `dataset.json`) and the decisions
+//! that only read it: which pose is next, whether a placement still needs its plan, where a
+//! resume goes.
+
+use crate::daemon::api::{CampaignStatus, Phase};
+use crate::daemon::config::{PoseSource, Settings};
+use crate::daemon::store::CampaignRecord;
+use crate::format::dataset::Dataset;
+use crate::solve::SamplePose;
+
+pub struct Current {
+    pub record: CampaignRecord,
+    pub dataset: Dataset,
+    /// The jig pose the quality gate found for each sample of `dataset` (same order); `None`
+    /// for samples read back from disk, whose poses the solve computes again.
+    pub poses: Vec<Option<SamplePose>>,
+}
+
+impl Current {
+    pub fn new(record: CampaignRecord, dataset: Dataset) -> Self {
+        let poses = vec![None; dataset.data.samples.len()];
+        Current {
+            record,
+            dataset,
+            poses,
+        }
+    }
+
+    fn has_sample(&self, id: &str) -> bool {
+        self.dataset.data.samples.iter().any(|s| s.id == id)
+    }
+
+    fn is_done(&self, id: &str) -> bool {
+        self.has_sample(id) || self.record.skipped.iter().any(|s| s.id == id)
+    }
+
+    /// Whether the current placement is generated, has its taught pose measured, and still
+    /// lacks the poses the planner adds (`daemon::plan`).
+    pub fn needs_plan(&self, settings: &Settings) -> bool {
+        let p = self.record.placement;
+        let Some(PoseSource::Generated(g)) = settings
+            .campaigns
+            .get(&self.record.name)
+            .and_then(|c| c.get(p))
+            .map(|s| &s.poses)
+        else {
+            return false;
+        };
+        self.record
+            .plan
+            .get(p)
+            .is_some_and(|pl| pl.poses_deg.len() < g.count)
+            && self.dataset.data.samples_of(p).next().is_some()
+    }
+
+    /// The next pose of the current placement not yet measured or skipped.
+    pub fn next_pose(&self) -> Option<usize> {
+        let p = self.record.placement;
+        (0..self.record.plan.get(p)?.poses_deg.len())
+            .find(|k| !self.is_done(&self.record.sample_id(p, *k)))
+    }
+
+    /// Where `resume` goes. The controller's state is unknown after a fault or a restart: it
+    /// is all checked again (preflight) before anything moves. Only a campaign with nothing
+    /// left to measure goes straight back to its identification.
+    pub fn resume_phase(&self) -> Phase {
+        let last = self.record.placement + 1 >= self.record.plan.len();
+        if last && self.next_pose().is_none() {
+            Phase::Identifying
+        } else {
+            Phase::Preflight
+        }
+    }
+
+    /// Records a sample's jig pose as the gate found it (the list may be short after a
+    /// restart: samples read back have none).
+    pub fn push_pose(&mut self, pose: SamplePose) {
+        let before = self.dataset.data.samples.len().saturating_sub(1);
+        self.poses.resize(before, None);
+        self.poses.push(Some(pose));
+    }
+
+    pub fn status(&self) -> CampaignStatus {
+        let r = &self.record;
+        CampaignStatus {
+            id: r.id.clone(),
+            name: r.name.clone(),
+            phase: r.phase,
+            placement: r.placement,
+            placement_name: r
+                .plan
+                .get(r.placement)
+                .map(|p| p.name.clone())
+                .unwrap_or_default(),
+            placements: r.plan.len(),
+            samples: self.dataset.data.samples.len(),
+            planned: r.planned(),
+            reason: r.reason.clone(),
+        }
+    }
+}

@@ -1,0 +1,232 @@
+//! The measuring step: move to a pose, trigger, extract the five points, pass the quality
+//! gate, save the sample before the next move; and what a pose that keeps failing the gate
+//! leads to.
+
+use super::current::Current;
+use super::error::{Fault, GateRefusal, StepError, StopAttempt};
+use super::health::{DeviceHealth, Health};
+use super::persist::Persist;
+use super::{Devices, Next};
+use crate::core::data::Sample;
+use crate::core::five_point::{
+    jig_pose_from_five_points, mirrored, FivePointTolerances, Labelling,
+};
+use crate::core::jig::FivePoints;
+use crate::core::profile::{extract_five_points, label_reported_points};
+use crate::daemon::api::{Event, Phase};
+use crate::daemon::config::Settings;
+use crate::daemon::store::SkippedPose;
+use crate::devices::robot::{MoveTarget, RobotController, RobotError};
+use crate::devices::sensor::{LineSensor, Measurement};
+use crate::solve::SamplePose;
+
+/// Whether the robot may still be moving after a failed move: the MOVE may have arrived and
+/// the link went quiet. (A refused or limit-checked move never started; a settle deadline or
+/// a fault during the move already sent STOP.)
+fn may_still_move(e: &RobotError) -> bool {
+    matches!(
+        e,
+        RobotError::MoveUnconfirmed { .. }
+            | RobotError::Timeout { .. }
+            | RobotError::Disconnected { .. }
+            | RobotError::Connect { .. }
+    )
+}
+
+/// Moves to `q_deg`, waits until settled, reads the joints. If the move failed in a way that
+/// leaves the robot possibly moving with nobody watching, a STOP is attempted (never the move
+/// again) and its outcome is part of the fault.
+pub async fn move_to_pose<R: RobotController, S>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    settings: &Settings,
+    q_deg: &[f64],
+) -> Result<Vec<f64>, Fault> {
+    let target = MoveTarget {
+        joints_deg: q_deg.to_vec(),
+        speed_pct: settings.speed_percent,
+    };
+    match devices.robot.move_and_settle(&target).await {
+        Err(e) if may_still_move(&e) => {
+            let stop = StopAttempt::of(devices.robot.stop().await);
+            health.robot = DeviceHealth::Error(e.to_string());
+            return Err(Fault::Stopped {
+                fault: Box::new(e),
+                stop,
+            });
+        }
+        moved => health.robot(moved)?,
+    };
+    health.robot(devices.robot.read_joints().await)
+}
+
+/// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
+/// pauses); the inner one a measurement that fails the extraction (it is retaken).
+pub async fn read_five_points<R, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    settings: &Settings,
+) -> Result<Result<FivePoints, GateRefusal>, Fault> {
+    let reading = health.sensor(devices.sensor.trigger().await)?;
+    let extraction = match &reading {
+        Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
+        Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
+    };
+    Ok(extraction
+        .map(|e| e.points)
+        .map_err(|source| GateRefusal::Extraction {
+            frame: reading.frame_counter(),
+            source,
+        }))
+}
+
+/// The quality gate: a jig pose from the five points whose two `h1` agree; the points come
+/// back labelled as the jig has them.
+pub fn gate(
+    settings: &Settings,
+    points: &Result<FivePoints, GateRefusal>,
+) -> Result<(SamplePose, FivePoints), GateRefusal> {
+    let points = points.as_ref().map_err(|e| e.clone())?;
+    let tol = FivePointTolerances {
+        max_h1_disagreement_mm: settings.campaign.max_h1_disagreement_mm,
+        ..FivePointTolerances::default()
+    };
+    let est = jig_pose_from_five_points(&settings.jig, points, Labelling::Unknown, &tol)?;
+    let labelled = if est.mirrored {
+        mirrored(points)
+    } else {
+        *points
+    };
+    Ok((SamplePose::from(&est), labelled))
+}
+
+/// Measures pose `k` of the current placement: retakes up to the configured count, then skips
+/// or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
+/// been read and allows motion.
+pub async fn measure_pose<R: RobotController, S: LineSensor>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    settings: &Settings,
+    persist: &Persist,
+    cur: &mut Current,
+    k: usize,
+) -> Result<Next, StepError> {
+    let p = cur.record.placement;
+    let id = cur.record.sample_id(p, k);
+    let q = cur.record.plan[p].poses_deg[k].clone();
+    let at = |fault| StepError::AtPose {
+        pose: id.clone(),
+        fault,
+    };
+    health
+        .robot_ready(devices.robot.state().await)
+        .map_err(at)?;
+    let joints_deg = move_to_pose(devices, health, settings, &q)
+        .await
+        .map_err(at)?;
+    let mut last_reason = String::new();
+    for _attempt in 0..=settings.campaign.retakes {
+        let points = read_five_points(devices, health, settings)
+            .await
+            .map_err(at)?;
+        match gate(settings, &points) {
+            Ok((pose, labelled)) => {
+                let sample = Sample {
+                    id: id.clone(),
+                    placement: p,
+                    joints_rad: joints_deg.iter().map(|v| v.to_radians()).collect(),
+                    points: labelled,
+                };
+                let mut next = cur.dataset.clone();
+                next.data.samples.push(sample);
+                let json = next.to_json_string().map_err(|e| StepError::Encode {
+                    id: id.clone(),
+                    message: e.to_string(),
+                })?;
+                let campaign = cur.record.id.clone();
+                persist
+                    .write(move |store| store.save_dataset(&campaign, &json))
+                    .await
+                    .map_err(StepError::persist(format!("save sample {id}")))?;
+                cur.dataset = next;
+                cur.push_pose(pose);
+                return Ok(Next::Announce(Event::Sample {
+                    campaign: cur.record.id.clone(),
+                    id,
+                    samples: cur.dataset.data.samples.len(),
+                    planned: cur.record.planned(),
+                }));
+            }
+            Err(reason) => last_reason = reason.to_string(),
+        }
+    }
+    if let Some(pause) = gate_failure(cur, k, &last_reason) {
+        let record = cur.record.clone();
+        return match persist.write(move |s| s.save_record(&record)).await {
+            Ok(()) => Ok(Next::Phase(Phase::Paused, Some(pause))),
+            Err(source) => Err(StepError::PauseNotPersisted { pause, source }),
+        };
+    }
+    cur.record.skipped.push(SkippedPose {
+        id: id.clone(),
+        reason: last_reason.clone(),
+    });
+    let record = cur.record.clone();
+    persist
+        .write(move |s| s.save_record(&record))
+        .await
+        .map_err(StepError::persist(format!("record the skip of {id}")))?;
+    Ok(Next::Announce(Event::Skipped {
+        campaign: cur.record.id.clone(),
+        pose: id,
+        reason: last_reason,
+    }))
+}
+
+/// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern
+/// that points at the cell pauses the campaign for the operator: the first pose of a placement
+/// (is the jig in place?) or a second pose in a row (is a string broken, the sensor dirty?).
+/// The pose before is then withdrawn from the skipped list so both are retaken on resume.
+/// Each pose pauses a campaign at most once: if it fails again after the operator has looked,
+/// it is skipped. Returns the pause reason, with the record updated.
+pub fn gate_failure(cur: &mut Current, k: usize, reason: &str) -> Option<String> {
+    let p = cur.record.placement;
+    let id = cur.record.sample_id(p, k);
+    if cur.record.gate_paused.contains(&id) {
+        return None;
+    }
+    let name = cur.record.plan[p].name.clone();
+    let placement_seen = cur.dataset.data.samples.iter().any(|s| s.placement == p);
+    let previous = (k > 0)
+        .then(|| cur.record.sample_id(p, k - 1))
+        .filter(|prev| {
+            !cur.record.gate_paused.contains(prev)
+                && cur.record.skipped.iter().any(|s| &s.id == prev)
+        });
+    let why = match (&previous, placement_seen) {
+        (_, false) => format!(
+            "pose {id}: the first pose of placement {name} does not see the jig ({reason}); \
+             check the jig and the sensor, then resume"
+        ),
+        (Some(prev), true) => format!(
+            "poses {prev} and {id} failed the quality gate in a row ({reason}); check the jig \
+             and the sensor, then resume (both are retaken)"
+        ),
+        (None, true) => return None,
+    };
+    if let Some(prev) = previous {
+        cur.record.skipped.retain(|s| s.id != prev);
+        cur.record.gate_paused.push(prev);
+    }
+    cur.record.gate_paused.push(id);
+    Some(why)
+}
+
+/// The current placement has no pose left: wait for the jig, or identify.
+pub fn end_of_placement(cur: &Current) -> Next {
+    if cur.record.placement + 1 < cur.record.plan.len() {
+        Next::Phase(Phase::WaitingForJig, None)
+    } else {
+        Next::Phase(Phase::Identifying, None)
+    }
+}

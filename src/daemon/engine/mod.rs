@@ -1,0 +1,525 @@
+//! The campaign engine: one task that owns the devices and the current campaign.
+//!
+//! A campaign goes preflight → (measuring → waiting for the jig)* → identifying → awaiting
+//! decision → accepted | rejected, and can be paused (a fault), aborted (operator) or found
+//! interrupted (the daemon died). Every transition is written to `campaign.json` before it is
+//! announced, and every sample to `dataset.json` before the next move, so the disk always holds
+//! at least what was reported.
+//!
+//! Safety rules, enforced here and nowhere else:
+//! - the robot moves only inside a `start`, `continue`, `resume` or `verify` that an operator
+//!   sent; the engine never moves at start-up, after a reconnect or after a restart;
+//! - `abort` drops the running step at once and sends STOP;
+//! - every target passes the configured joint limits and speed cap in the robot client before
+//!   it reaches the wire.
+//!
+//! Where each concern lives: this file, the loop and the racing of work against commands;
+//! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
+//! `preflight`, the checks before motion and the planning glue; `measure`, a pose's
+//! measurement and the quality gate; `verify`; [`persist`], every store write on the blocking
+//! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
+
+mod commands;
+mod current;
+pub mod error;
+pub mod health;
+mod measure;
+pub mod persist;
+mod preflight;
+#[cfg(test)]
+mod tests;
+mod verify;
+
+use self::current::Current;
+use self::error::StepError;
+use self::health::Health;
+use self::persist::Persist;
+use super::api::{Command, EngineError, Event, Phase, Reply, Status};
+use super::config::Settings;
+use super::handle::{EngineInbox, Request};
+use super::store::{CampaignRecord, ResultFile, Store, StoreError};
+use crate::core::data::CalibrationData;
+use crate::devices::robot::RobotController;
+use crate::devices::sensor::LineSensor;
+use crate::format::dataset::{Dataset, NoiseFigures};
+use std::future::Future;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc;
+
+/// The devices the engine drives.
+pub struct Devices<R, S> {
+    pub robot: R,
+    pub sensor: S,
+}
+
+pub struct Engine<R, S> {
+    settings: Arc<Settings>,
+    config_text: String,
+    persist: Persist,
+    devices: Devices<R, S>,
+    current: Option<Current>,
+    health: Health,
+    /// The device states last announced with an `Event::Device`.
+    announced: Health,
+    /// Bumped while the loop is alive; the service pings systemd's watchdog only when it moves.
+    heartbeat: Arc<AtomicU64>,
+    /// The active calibration's id as the store last said, so that publishing the status (at
+    /// every pose) reads no file; refreshed after every command, the only way it changes.
+    active_calibration: Option<String>,
+}
+
+/// How often the engine's loop proves it is alive, ms.
+pub const HEARTBEAT_MS: u64 = 500;
+const HEARTBEAT: Duration = Duration::from_millis(HEARTBEAT_MS);
+
+fn storage(e: StoreError) -> EngineError {
+    EngineError::Storage(e.to_string())
+}
+
+fn phase_name(p: Phase) -> String {
+    serde_json::to_value(p)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+        .replace('_', " ")
+}
+
+/// What a unit of work leads to.
+enum Next {
+    Stay,
+    /// Something happened that subscribers are told of (a sample saved, a pose skipped).
+    Announce(Event),
+    Phase(Phase, Option<String>),
+    Identified(Box<ResultFile>),
+}
+
+impl<R: RobotController, S: LineSensor> Engine<R, S> {
+    /// Opens the engine on a state directory and finds an unfinished campaign, which is marked
+    /// interrupted: nothing moves until an operator resumes it. (Start-up: the store is used
+    /// directly, before the loop and its watchdog run.)
+    pub fn new(
+        settings: Arc<Settings>,
+        config_text: String,
+        store: Store,
+        devices: Devices<R, S>,
+    ) -> Result<Self, StoreError> {
+        let mut engine = Engine {
+            settings,
+            config_text,
+            persist: Persist::new(store.clone()),
+            devices,
+            current: None,
+            health: Health::default(),
+            announced: Health::default(),
+            heartbeat: Arc::new(AtomicU64::new(0)),
+            active_calibration: None,
+        };
+        engine.refresh_active_calibration();
+        if let Some(id) = store.campaign_ids()?.pop() {
+            let mut record = store.load_record(&id)?;
+            if !record.phase.is_terminal() {
+                let dataset = match store.load_dataset_text(&id)? {
+                    Some(text) => {
+                        let read =
+                            Dataset::from_json_str(&text).map_err(|e| StoreError::Corrupt {
+                                path: store.dataset_path(&id),
+                                message: e.to_string(),
+                            })?;
+                        engine.with_plan_placements(read, &record)
+                    }
+                    None => engine.empty_dataset(&record),
+                };
+                if matches!(
+                    record.phase,
+                    Phase::Preflight | Phase::Measuring | Phase::Identifying | Phase::Paused
+                ) {
+                    let was = record.phase;
+                    record.phase = Phase::Interrupted;
+                    record.reason = Some(format!(
+                        "the daemon stopped while the campaign was {}; {} samples are on disk",
+                        phase_name(was),
+                        dataset.data.samples.len()
+                    ));
+                    store.save_record(&record)?;
+                }
+                engine.current = Some(Current::new(record, dataset));
+            }
+        }
+        Ok(engine)
+    }
+
+    /// A campaign's dataset before its first sample. It states the configured noise figures,
+    /// so an offline `scpcal solve` of the file weights as the daemon did.
+    fn empty_dataset(&self, record: &CampaignRecord) -> Dataset {
+        let s = &self.settings;
+        let mut dataset = Dataset::new(CalibrationData {
+            robot_nominal: s.robot_nominal.clone(),
+            jig: s.jig.clone(),
+            t_flange_sensor_nominal: s.t_flange_sensor_nominal,
+            placements: record.plan.iter().map(|p| p.name.clone()).collect(),
+            samples: Vec::new(),
+        });
+        dataset.extras.noise = Some(NoiseFigures {
+            sensor_sigma_mm: s.noise.sensor_sigma_mm,
+            joint_sigma_deg: s.noise.joint_sigma_deg,
+        });
+        dataset
+    }
+
+    /// A dataset read back from disk, its placements those of the campaign's plan (the file
+    /// lists only the placements that have samples; the campaign goes on to the others).
+    fn with_plan_placements(&self, read: Dataset, record: &CampaignRecord) -> Dataset {
+        let mut full = self.empty_dataset(record);
+        let names = read.data.placements;
+        for mut sample in read.data.samples {
+            let name = names.get(sample.placement);
+            if let Some(p) = name.and_then(|n| full.data.placements.iter().position(|q| q == n)) {
+                sample.placement = p;
+                full.data.samples.push(sample);
+            }
+        }
+        full.extras = read.extras;
+        full
+    }
+
+    /// The counter the engine's loop bumps while it is alive.
+    pub fn heartbeat(&self) -> Arc<AtomicU64> {
+        self.heartbeat.clone()
+    }
+
+    /// The status `status` answers with (the service publishes it before READY, so the
+    /// operator port never shows an empty status).
+    pub fn status(&self) -> Status {
+        Status {
+            robot: self.health.robot.to_string(),
+            sensor: self.health.sensor.to_string(),
+            campaign: self.current.as_ref().map(|c| c.status()),
+            active_calibration: self.active_calibration.clone(),
+        }
+    }
+
+    fn refresh_active_calibration(&mut self) {
+        self.active_calibration = match self.persist.store().active() {
+            Ok(active) => active.map(|c| c.id),
+            Err(e) => {
+                tracing::warn!("cannot read the active calibration: {e}");
+                None
+            }
+        };
+    }
+
+    /// Publishes the status, and an `Event::Device` when a device's state changed.
+    fn publish(&mut self, inbox: &EngineInbox) {
+        if self.health != self.announced {
+            self.announced = self.health.clone();
+            let _ = inbox.events.send(Event::Device {
+                robot: self.health.robot.to_string(),
+                sensor: self.health.sensor.to_string(),
+            });
+        }
+        // Only a real change wakes the subscribers.
+        let status = self.status();
+        inbox.status.send_if_modified(|published| {
+            let changed = *published != status;
+            if changed {
+                *published = status;
+            }
+            changed
+        });
+    }
+
+    /// Runs until `shutdown` resolves; then stops any motion and persists.
+    pub async fn run(mut self, mut inbox: EngineInbox, shutdown: impl Future<Output = ()>) {
+        tokio::pin!(shutdown);
+        self.publish(&inbox);
+        let mut beat = tokio::time::interval(HEARTBEAT);
+        loop {
+            let phase = self.current.as_ref().map(|c| c.record.phase);
+            let busy = matches!(
+                phase,
+                Some(Phase::Preflight | Phase::Measuring | Phase::Identifying)
+            );
+            if busy {
+                tokio::select! {
+                    biased;
+                    _ = &mut shutdown => {
+                        // The step was dropped mid-way: the robot may be moving.
+                        let moving = matches!(phase, Some(Phase::Preflight | Phase::Measuring));
+                        self.shut_down(&inbox, moving).await;
+                        return;
+                    }
+                    _ = self.work(&mut inbox) => {}
+                }
+                continue;
+            }
+            let req = tokio::select! {
+                biased;
+                _ = &mut shutdown => { self.shut_down(&inbox, false).await; return; }
+                _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); continue; }
+                req = inbox.commands.recv() => req,
+            };
+            let Some(req) = req else {
+                self.shut_down(&inbox, false).await;
+                return;
+            };
+            if matches!(req.command, Command::Verify) {
+                // Verify moves the robot: raced like campaign work, so abort and SIGTERM stop it.
+                tokio::select! {
+                    biased;
+                    _ = &mut shutdown => { self.shut_down(&inbox, true).await; return; }
+                    _ = self.verify(req, &mut inbox) => {}
+                }
+            } else {
+                self.handle(req, &inbox).await;
+            }
+        }
+    }
+
+    /// SIGTERM: STOP if the robot may be moving, then persist the campaign as interrupted.
+    async fn shut_down(&mut self, inbox: &EngineInbox, stop_motion: bool) {
+        let stop = if stop_motion {
+            Some(error::StopAttempt::of(self.devices.robot.stop().await))
+        } else {
+            None
+        };
+        if let Some(c) = self.current.as_mut() {
+            let was = c.record.phase;
+            if matches!(
+                was,
+                Phase::Preflight | Phase::Measuring | Phase::Identifying
+            ) {
+                c.record.phase = Phase::Interrupted;
+                c.record.reason = Some(format!(
+                    "the daemon was stopped while the campaign was {}{}; {} samples are on disk",
+                    phase_name(was),
+                    stop.map(|s| format!(" ({s})")).unwrap_or_default(),
+                    c.dataset.data.samples.len()
+                ));
+                let record = c.record.clone();
+                if let Err(e) = self.persist.write(move |s| s.save_record(&record)).await {
+                    tracing::error!("cannot persist the interrupted campaign: {e}");
+                }
+            }
+        }
+        self.publish(inbox);
+    }
+
+    /// One unit of campaign work (a preflight, one pose, an identification), raced against
+    /// the command queue. Returns when the unit is done or an abort cancelled it.
+    async fn work(&mut self, inbox: &mut EngineInbox) {
+        let Some(cur) = self.current.as_mut() else {
+            return;
+        };
+        let passive = Passive {
+            store: self.persist.store(),
+            heartbeat: &self.heartbeat,
+            status: Status {
+                robot: self.health.robot.to_string(),
+                sensor: self.health.sensor.to_string(),
+                campaign: Some(cur.status()),
+                active_calibration: self.active_calibration.clone(),
+            },
+        };
+        let settings = self.settings.clone();
+        let health = &mut self.health;
+        let persist = &self.persist;
+        let outcome = match cur.record.phase {
+            Phase::Preflight => {
+                let step = preflight::preflight(&mut self.devices, health, &settings, persist, cur);
+                race(step, &mut inbox.commands, &passive).await
+            }
+            Phase::Measuring if cur.needs_plan(&settings) => {
+                let step = preflight::plan_placement(settings.clone(), persist, cur);
+                race(step, &mut inbox.commands, &passive).await
+            }
+            Phase::Measuring => match cur.next_pose() {
+                Some(k) => {
+                    let step = measure::measure_pose(
+                        &mut self.devices,
+                        health,
+                        &settings,
+                        persist,
+                        cur,
+                        k,
+                    );
+                    race(step, &mut inbox.commands, &passive).await
+                }
+                None => Raced::Done(Ok(measure::end_of_placement(cur))),
+            },
+            Phase::Identifying => {
+                let label = persist.store().dataset_path(&cur.record.id);
+                let job = identify_job(settings.clone(), label.display().to_string(), cur);
+                race(job, &mut inbox.commands, &passive).await
+            }
+            _ => return,
+        };
+        match outcome {
+            Raced::Done(Ok(next)) => self.apply(next, inbox).await,
+            Raced::Done(Err(reason)) => {
+                self.transition(Phase::Paused, Some(reason.to_string()), inbox)
+                    .await
+            }
+            Raced::Abort(req) => {
+                // The step was dropped above (inside `race`); stop whatever motion it started.
+                let stop = self.devices.robot.stop().await;
+                self.transition(
+                    Phase::Aborted,
+                    Some("aborted by the operator".into()),
+                    inbox,
+                )
+                .await;
+                let _ = req.reply.send(Ok(Reply::aborted(&stop)));
+            }
+            Raced::Closed => {}
+        }
+        self.publish(inbox);
+    }
+
+    /// Applies the result of a unit of work.
+    async fn apply(&mut self, next: Next, inbox: &EngineInbox) {
+        match next {
+            Next::Stay => {}
+            Next::Announce(event) => self.announce(event, inbox),
+            Next::Phase(phase, reason) => self.transition(phase, reason, inbox).await,
+            Next::Identified(result) => {
+                let summary = result.report.one_line();
+                let campaign = result.campaign.clone();
+                match self.persist.write(move |s| s.save_result(&result)).await {
+                    Ok(()) => {
+                        let _ = inbox.events.send(Event::Result { campaign, summary });
+                        self.transition(Phase::AwaitingDecision, None, inbox).await;
+                    }
+                    Err(e) => {
+                        self.transition(
+                            Phase::Paused,
+                            Some(format!("cannot save the result: {e}")),
+                            inbox,
+                        )
+                        .await
+                    }
+                }
+            }
+        }
+    }
+
+    /// Publishes the status, then sends `event`: whoever hears an event and asks for the
+    /// status sees what the event announced.
+    fn announce(&mut self, event: Event, inbox: &EngineInbox) {
+        self.publish(inbox);
+        let _ = inbox.events.send(event);
+    }
+
+    /// Moves the campaign to `phase`, persisting and publishing the status before announcing.
+    async fn transition(&mut self, phase: Phase, reason: Option<String>, inbox: &EngineInbox) {
+        let Some(cur) = self.current.as_mut() else {
+            return;
+        };
+        cur.record.phase = phase;
+        cur.record.reason = reason.clone();
+        let record = cur.record.clone();
+        let (phase, reason) = match self.persist.write(move |s| s.save_record(&record)).await {
+            Ok(()) => (phase, reason),
+            Err(e) => {
+                // The state directory refused the write: keep going in memory as paused, so
+                // nothing moves until an operator has looked. The reason keeps what happened.
+                cur.record.phase = Phase::Paused;
+                let cannot = format!("cannot persist the campaign: {e}");
+                cur.record.reason = Some(match reason {
+                    Some(r) => format!("{r}; {cannot}"),
+                    None => cannot,
+                });
+                (Phase::Paused, cur.record.reason.clone())
+            }
+        };
+        let event = Event::Phase {
+            campaign: cur.record.id.clone(),
+            phase,
+            reason,
+        };
+        self.announce(event, inbox);
+    }
+
+    async fn handle(&mut self, req: Request, inbox: &EngineInbox) {
+        let answer = self.execute(req.command, inbox).await;
+        // Published before the answer: whoever reads the status after the reply sees the
+        // command's effect.
+        self.refresh_active_calibration();
+        self.publish(inbox);
+        let _ = req.reply.send(answer);
+    }
+}
+
+/// What the engine can answer while a unit of work runs.
+struct Passive<'a> {
+    store: &'a Store,
+    heartbeat: &'a AtomicU64,
+    status: Status,
+}
+
+enum Raced<T> {
+    Done(T),
+    Abort(Request),
+    Closed,
+}
+
+/// Runs `fut` while answering commands that do not need the devices. `abort` cancels it
+/// (the future is dropped before this returns, so the caller can send STOP at once).
+async fn race<T>(
+    fut: impl Future<Output = T>,
+    commands: &mut mpsc::Receiver<Request>,
+    passive: &Passive<'_>,
+) -> Raced<T> {
+    tokio::pin!(fut);
+    let mut beat = tokio::time::interval(HEARTBEAT);
+    loop {
+        tokio::select! {
+            biased;
+            _ = beat.tick() => { passive.heartbeat.fetch_add(1, Ordering::Relaxed); }
+            req = commands.recv() => match req {
+                None => return Raced::Closed,
+                Some(req) if matches!(req.command, Command::Abort) => return Raced::Abort(req),
+                Some(req) => {
+                    let answer = match &req.command {
+                        Command::Status => Ok(Reply::Status(passive.status.clone())),
+                        Command::Result { campaign } => {
+                            commands::passive_result(passive.store, campaign.clone(), None)
+                        }
+                        Command::History => commands::passive_history(passive.store),
+                        other => Err(EngineError::WrongPhase(format!(
+                            "`{}` is not possible while the campaign is busy (abort first)",
+                            other.name()
+                        ))),
+                    };
+                    let _ = req.reply.send(answer);
+                }
+            },
+            out = &mut fut => return Raced::Done(out),
+        }
+    }
+}
+
+/// The identification on a blocking thread, on the campaign's samples in memory and the jig
+/// poses the gate found. Dropping the returned future (abort) abandons the result; the thread
+/// finishes its few milliseconds of arithmetic and is discarded.
+async fn identify_job(
+    settings: Arc<Settings>,
+    dataset_label: String,
+    cur: &Current,
+) -> Result<Next, StepError> {
+    let (campaign, dataset, mut poses) = (
+        cur.record.id.clone(),
+        cur.dataset.clone(),
+        cur.poses.clone(),
+    );
+    poses.resize(dataset.data.samples.len(), None);
+    let job = tokio::task::spawn_blocking(move || {
+        super::identify::identify(&settings, &campaign, &dataset_label, &dataset, &poses)
+    });
+    Ok(match job.await {
+        Ok(Ok(result)) => Next::Identified(Box::new(result)),
+        Ok(Err(reason)) => Next::Phase(Phase::Failed, Some(format!("identification: {reason}"))),
+        Err(e) => Next::Phase(Phase::Failed, Some(format!("identification crashed: {e}"))),
+    })
+}
