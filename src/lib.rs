@@ -33,6 +33,8 @@
 //!     predicted point error over a workspace (`point_error`) and the design minimising it
 //!     (`whole_arm`).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
+//! - [`solve`]: the identification layer: a dataset and typed options in, a typed solution and
+//!   its report (`protocol/solve-report.md`) out; used by `scpcal solve` and the daemon alike.
 //! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
 //!   pure functions of the identified `t_flange_sensor`.
 //! - [`report`]: pure formatting of results: the ML report sections, the SVG picture, the
@@ -64,3 +66,4 @@ pub mod export;
 pub mod format;
 pub mod mock;
 pub mod report;
+pub mod solve;

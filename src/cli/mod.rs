@@ -11,13 +11,11 @@ pub mod daemon;
 pub mod demo;
 pub mod docs;
 pub mod export;
-mod jig_pose;
-pub mod ml_solve;
 pub mod mock_cell;
 pub mod plan;
-pub mod report;
 pub mod simulate;
 pub mod solve;
+pub mod solve_svg;
 pub mod visibility;
 
 use clap::{Parser, Subcommand};
