@@ -130,36 +130,19 @@ fn state_dir(args: &ExportArgs) -> Result<PathBuf, ExportCliError> {
     Ok(PathBuf::from(DEFAULT_STATE_DIR))
 }
 
-/// The kinematic changes behind an accepted calibration: its `robot` when that holds a
-/// `parameters` array, else its campaign's result.json (absent: none).
-fn record_kinematics(
-    dir: &Path,
-    record: &CalibrationRecord,
-) -> Result<Vec<KinematicChange>, ExportCliError> {
-    if let Some(robot) = &record.robot {
-        if robot.get("parameters").is_some() {
-            return source::kinematic_changes(robot).map_err(|error| ExportCliError::Source {
-                path: dir.join("active.json"),
-                error,
-            });
-        }
-    }
-    let result = dir
-        .join("campaigns")
-        .join(&record.campaign)
-        .join("result.json");
-    if record.campaign.contains(['/', '\\']) || !result.is_file() {
-        return Ok(Vec::new());
-    }
-    let value: serde_json::Value =
-        serde_json::from_slice(&read(&result)?).map_err(|e| ExportCliError::Source {
-            path: result.clone(),
-            error: SourceError::NotJson(e.to_string()),
-        })?;
-    source::kinematic_changes(&value).map_err(|error| ExportCliError::Source {
-        path: result,
-        error,
-    })
+/// The kinematic changes behind an accepted calibration: the identified kinematic parameters
+/// its record carries (`protocol/state.md`), as changes from nominal.
+fn record_kinematics(record: &CalibrationRecord) -> Vec<KinematicChange> {
+    record
+        .robot
+        .iter()
+        .flatten()
+        .map(|p| KinematicChange {
+            name: p.name.clone(),
+            unit: p.unit.clone(),
+            change: p.value - p.nominal,
+        })
+        .collect()
 }
 
 /// The export input the arguments name.
@@ -219,11 +202,11 @@ pub fn input(args: &ExportArgs) -> Result<ExportInput, ExportCliError> {
     Ok(ExportInput {
         t_flange_sensor: record.t_flange_sensor,
         tcp_offset_sensor_mm: args.tcp_offset_mm,
-        kinematic_changes: record_kinematics(&dir, &record)?,
+        kinematic_changes: record_kinematics(&record),
         provenance: Provenance {
             source: record.id.clone(),
             campaign: Some(record.campaign.clone()),
-            method: record.method.clone(),
+            method: record.method.name().to_string(),
             t_flange_sensor_std: record.t_flange_sensor_std,
         },
         target,

@@ -101,8 +101,20 @@ pub fn sensor_std(report: &Value) -> Option<Pose6> {
 
 /// The calibration in a solve report's text.
 pub fn from_solve_report(text: &[u8]) -> Result<ReportCalibration, SourceError> {
-    let report: Value =
+    let mut report: Value =
         serde_json::from_slice(text).map_err(|e| SourceError::NotJson(e.to_string()))?;
+    // A campaign's `result.json` (`protocol/state.md`) wraps the solve report with its format
+    // tag and campaign.
+    let wrapped = report
+        .get("format")
+        .and_then(Value::as_str)
+        .is_some_and(|f| f.starts_with("scpcal.result/"));
+    if wrapped {
+        report = report
+            .get_mut("report")
+            .map(Value::take)
+            .ok_or(SourceError::Missing("report"))?;
+    }
     if let Some(c) = report.get("pose_convention") {
         let c = c.as_str().unwrap_or("(not a string)");
         if c != crate::core::pose::POSE_CONVENTION {

@@ -68,7 +68,7 @@ fn the_near_edge_poses_are_outside_for_the_nominal_model_but_within_the_margins(
     let t_base_jig = s.robot_nominal.t_base_flange(&taught).unwrap()
         * t_flange_sensor
         * s.sim.placements[2].t_sensor_jig_at_taught.to_isometry();
-    let grown = grown_fov(&s.fov, s.raw.plan.fov_margin_mm, s.raw.plan.string_margin);
+    let grown = grown_fov(&s.fov, s.plan.fov_margin_mm, s.plan.string_margin);
     let outside_real: Vec<usize> = (0..7)
         .filter(|&k| {
             predicted_view(
