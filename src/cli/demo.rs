@@ -122,33 +122,157 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let operator_addr = listener.local_addr().map_err(err)?;
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let daemon = tokio::spawn(service::run_on(settings, config_text, listener, stop_rx));
-    writeln!(
-        out,
-        "simulated cell: robot {} sensor {}; daemon operator port {}; state {}",
-        cell.robot_addr(),
-        cell.sensor_addr(),
-        operator_addr,
-        state_dir.display()
-    )
-    .map_err(err)?;
-
-    let outcome = drive(&cell, &operator_addr.to_string(), &state_dir, args, out).await;
+    // With --json, stdout carries the JSON document only; the progress goes to stderr.
+    let mut stderr = std::io::stderr();
+    let outcome = {
+        let progress: &mut dyn Write = if args.json { &mut stderr } else { &mut *out };
+        match writeln!(
+            progress,
+            "simulated cell: robot {} sensor {}; daemon operator port {}; state {}",
+            cell.robot_addr(),
+            cell.sensor_addr(),
+            operator_addr,
+            state_dir.display()
+        ) {
+            Ok(()) => drive(&cell, &operator_addr.to_string(), progress).await,
+            Err(e) => Err(err(e)),
+        }
+    };
     let _ = stop_tx.send(true);
     let _ = tokio::time::timeout(Duration::from_secs(15), daemon).await;
+    let printed = outcome.and_then(|finished| {
+        let truth = cell.truth().sensor;
+        if args.json {
+            print_json(&finished, &truth, out)
+        } else {
+            print_text(&finished, &truth, &state_dir, out)
+        }
+    });
     if args.state_dir.is_none() {
         let _ = std::fs::remove_dir_all(&temp);
     }
-    outcome
+    printed
+}
+
+/// What the operator's session ends with: the result and the acceptance reply.
+struct Finished {
+    result: serde_json::Value,
+    accepted: serde_json::Value,
+    sensor: Pose6,
+}
+
+/// The identified SCP's error against the simulated truth: position (mm) and rx, ry, rz (deg).
+fn error_against(sensor: &Pose6, truth: &Pose6) -> (f64, [f64; 3]) {
+    let d_pos = ((sensor.x - truth.x).powi(2)
+        + (sensor.y - truth.y).powi(2)
+        + (sensor.z - truth.z).powi(2))
+    .sqrt();
+    (
+        d_pos,
+        [
+            sensor.rx - truth.rx,
+            sensor.ry - truth.ry,
+            sensor.rz - truth.rz,
+        ],
+    )
+}
+
+/// The result's verdict as text lines (`verdict: pass|fail` and one line per reason), when
+/// the result carries one (as `{verdict, reasons}` or as a bare word).
+pub fn verdict_lines(result: &serde_json::Value) -> Option<Vec<String>> {
+    let v = [&result["result"]["verdict"], &result["verdict"]]
+        .into_iter()
+        .find(|v| !v.is_null())?;
+    let (word, reasons) = match v {
+        serde_json::Value::String(word) => (word.as_str(), &serde_json::Value::Null),
+        serde_json::Value::Object(o) => (o.get("verdict")?.as_str()?, &v["reasons"]),
+        _ => return None,
+    };
+    let mut lines = vec![format!("verdict: {word}")];
+    if let Some(reasons) = reasons.as_array() {
+        lines.extend(
+            reasons
+                .iter()
+                .filter_map(|r| r.as_str())
+                .map(|r| format!("  - {r}")),
+        );
+    }
+    Some(lines)
+}
+
+fn print_json(finished: &Finished, truth: &Pose6, out: &mut dyn Write) -> Result<(), DemoError> {
+    let (d_pos, d_ang) = error_against(&finished.sensor, truth);
+    let summary = serde_json::json!({
+        "result": finished.result["result"],
+        "accepted": finished.accepted,
+        "truth": truth,
+        "error": {"position_mm": d_pos, "rx_deg": d_ang[0], "ry_deg": d_ang[1], "rz_deg": d_ang[2]},
+    });
+    writeln!(
+        out,
+        "{}",
+        serde_json::to_string_pretty(&summary).map_err(err)?
+    )
+    .map_err(err)
+}
+
+fn print_text(
+    finished: &Finished,
+    truth: &Pose6,
+    state_dir: &std::path::Path,
+    out: &mut dyn Write,
+) -> Result<(), DemoError> {
+    let Finished {
+        result,
+        accepted,
+        sensor,
+    } = finished;
+    let campaign = result["campaign"].as_str().unwrap_or_default();
+    let report = crate::daemon::store::Store::open(state_dir)
+        .ok()
+        .and_then(|s| std::fs::read_to_string(s.campaign_dir(campaign).join("report.txt")).ok())
+        .unwrap_or_default();
+    writeln!(out, "\n{report}").map_err(err)?;
+    writeln!(
+        out,
+        "accepted calibration {}",
+        accepted["calibration"].as_str().unwrap_or("?")
+    )
+    .map_err(err)?;
+    writeln!(
+        out,
+        "identified  (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
+        sensor.x, sensor.y, sensor.z, sensor.rx, sensor.ry, sensor.rz
+    )
+    .map_err(err)?;
+    writeln!(
+        out,
+        "ground truth (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
+        truth.x, truth.y, truth.z, truth.rx, truth.ry, truth.rz
+    )
+    .map_err(err)?;
+    for line in verdict_lines(result).unwrap_or_default() {
+        writeln!(out, "{line}").map_err(err)?;
+    }
+    let (d_pos, d_ang) = error_against(sensor, truth);
+    writeln!(
+        out,
+        "error against the simulated truth: position {d_pos:.4} mm, rx {:+.4} ry {:+.4} rz {:+.4} deg",
+        d_ang[0], d_ang[1], d_ang[2]
+    )
+    .map_err(err)
+}
+
+/// A phase as words (`waiting for jig`), not as the Rust name.
+fn phase_words(phase: Phase) -> String {
+    serde_json::to_value(phase)
+        .ok()
+        .and_then(|v| v.as_str().map(|s| s.replace('_', " ")))
+        .unwrap_or_else(|| format!("{phase:?}"))
 }
 
 /// Acts as the operator: start, follow, move the jig when asked, accept.
-async fn drive(
-    cell: &MockCell,
-    addr: &str,
-    state_dir: &std::path::Path,
-    args: &DemoArgs,
-    out: &mut dyn Write,
-) -> Result<(), DemoError> {
+async fn drive(cell: &MockCell, addr: &str, out: &mut dyn Write) -> Result<Finished, DemoError> {
     let mut control = OperatorClient::connect(addr).await.map_err(err)?;
     let mut events = OperatorClient::connect(addr)
         .await
@@ -190,7 +314,8 @@ async fn drive(
             StreamLine::Engine(Event::Phase { phase, reason, .. }) => {
                 writeln!(
                     out,
-                    "phase: {phase:?}{}",
+                    "phase: {}{}",
+                    phase_words(phase),
                     reason.map(|r| format!(" ({r})")).unwrap_or_default()
                 )
                 .map_err(err)?;
@@ -209,7 +334,7 @@ async fn drive(
                     }
                     Phase::AwaitingDecision => break,
                     Phase::Paused | Phase::Failed | Phase::Aborted => {
-                        return Err(err(format!("the campaign stopped: {phase:?}")));
+                        return Err(err(format!("the campaign stopped: {}", phase_words(phase))));
                     }
                     _ => {}
                 }
@@ -223,62 +348,11 @@ async fn drive(
         .map_err(err)?;
     let accepted = control.call(Command::Accept).await.map_err(err)?;
     let sensor: Pose6 = serde_json::from_value(result["result"]["sensor"].clone()).map_err(err)?;
-    let truth = cell.truth().sensor;
-    let d_pos = ((sensor.x - truth.x).powi(2)
-        + (sensor.y - truth.y).powi(2)
-        + (sensor.z - truth.z).powi(2))
-    .sqrt();
-    let d_ang = [
-        (sensor.rx - truth.rx),
-        (sensor.ry - truth.ry),
-        (sensor.rz - truth.rz),
-    ];
-    if args.json {
-        let summary = serde_json::json!({
-            "result": result["result"],
-            "accepted": accepted,
-            "truth": truth,
-            "error": {"position_mm": d_pos, "rx_deg": d_ang[0], "ry_deg": d_ang[1], "rz_deg": d_ang[2]},
-        });
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&summary).map_err(err)?
-        )
-        .map_err(err)?;
-    } else {
-        let campaign = result["campaign"].as_str().unwrap_or_default();
-        let report = crate::daemon::store::Store::open(state_dir)
-            .ok()
-            .and_then(|s| std::fs::read_to_string(s.campaign_dir(campaign).join("report.txt")).ok())
-            .unwrap_or_default();
-        writeln!(out, "\n{report}").map_err(err)?;
-        writeln!(
-            out,
-            "accepted calibration {}",
-            accepted["calibration"].as_str().unwrap_or("?")
-        )
-        .map_err(err)?;
-        writeln!(
-            out,
-            "identified  (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
-            sensor.x, sensor.y, sensor.z, sensor.rx, sensor.ry, sensor.rz
-        )
-        .map_err(err)?;
-        writeln!(
-            out,
-            "ground truth (trans-rz-ry-rx): x {:9.4} y {:9.4} z {:9.4} mm  rx {:8.4} ry {:8.4} rz {:8.4} deg",
-            truth.x, truth.y, truth.z, truth.rx, truth.ry, truth.rz
-        )
-        .map_err(err)?;
-        writeln!(
-            out,
-            "error: position {d_pos:.4} mm, rx {:+.4} ry {:+.4} rz {:+.4} deg",
-            d_ang[0], d_ang[1], d_ang[2]
-        )
-        .map_err(err)?;
-    }
-    Ok(())
+    Ok(Finished {
+        result,
+        accepted,
+        sensor,
+    })
 }
 
 /// A fresh private directory under the system temp dir.

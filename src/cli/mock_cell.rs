@@ -3,22 +3,32 @@
 
 use super::{EXIT_CONFIG, EXIT_FAILURE};
 use crate::core::jig::StringId;
-use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
+use crate::daemon::config::{RawConfig, Settings};
+use crate::devices::robot::{LinkConfig, UrLinkConfig};
+use crate::mock::cell::{MockCell, MockCellConfig, MockCellEndpoints, RobotProtocol};
 use std::io::Write;
 use std::path::PathBuf;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 
 #[derive(Debug, clap::Args)]
 pub struct MockCellArgs {
-    /// The cell as TOML with the fields of `MockCellConfig` (`[sim]`, `max_joint_speed_deg_s`,
-    /// `settle_error_deg`, `serve_pty`, `[sensor]`); default: the seed paper's experiment.
-    #[arg(long)]
+    /// The cell as a TOML file: `[sim]` (the world, same keys as the daemon's `[sim]`),
+    /// `max_joint_speed_deg_s`, `settle_error_deg`, `serve_pty`, `robot_protocol`,
+    /// `state_period_ms` and `[sensor]` (protocol/mock-cell.md); default: the seed paper's
+    /// experiment.
+    #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Also serve the robot protocol on a pseudo-terminal.
     #[arg(long)]
     pub pty: bool,
-    /// Address of the control port.
-    #[arg(long, default_value = "127.0.0.1:0")]
+    /// Address of the robot endpoint (protocol/robot.md), host:port; port 0 picks a free one.
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:0")]
+    pub robot: String,
+    /// Address of the sensor endpoint (protocol/sensor.md), host:port; port 0 picks a free one.
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:0")]
+    pub sensor: String,
+    /// Address of the control port (protocol/mock-cell.md), host:port; port 0 picks a free one.
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:0")]
     pub control: String,
     /// Also serve this controller program's protocol (the line protocol is always served):
     /// a vendor's ROS-Industrial simple_message server, or `ur` (a Universal Robots
@@ -26,6 +36,19 @@ pub struct MockCellArgs {
     /// simulated arm.
     #[arg(long, value_enum)]
     pub robot_protocol: Option<RobotProtocol>,
+    /// Write a configuration for `scpcal serve` whose robot and sensor links point at this
+    /// cell (`scpcal serve --config FILE`), once the endpoints listen.
+    #[arg(long, value_name = "FILE")]
+    pub write_config: Option<PathBuf>,
+    /// The state directory written into that configuration (relative: to the current
+    /// directory).
+    #[arg(
+        long,
+        value_name = "DIR",
+        default_value = "scpcal-state",
+        requires = "write_config"
+    )]
+    pub state_dir: PathBuf,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -34,13 +57,15 @@ pub enum MockCellCliError {
     Config { path: PathBuf, message: String },
     #[error("mock cell: {0}")]
     Start(String),
+    #[error("mock cell: cannot write the configuration {path}: {message}")]
+    WriteConfig { path: PathBuf, message: String },
 }
 
 impl MockCellCliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             MockCellCliError::Config { .. } => EXIT_CONFIG,
-            MockCellCliError::Start(_) => EXIT_FAILURE,
+            MockCellCliError::Start(_) | MockCellCliError::WriteConfig { .. } => EXIT_FAILURE,
         }
     }
 }
@@ -67,7 +92,13 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         .map_err(|e| MockCellCliError::Start(e.to_string()))?;
     runtime.block_on(async {
         let start = |e: &dyn std::fmt::Display| MockCellCliError::Start(e.to_string());
-        let cell = MockCell::start(&config).await.map_err(|e| start(&e))?;
+        let endpoints = MockCellEndpoints {
+            robot: args.robot.clone(),
+            sensor: args.sensor.clone(),
+        };
+        let cell = MockCell::start_at(&config, &endpoints)
+            .await
+            .map_err(|e| start(&e))?;
         let control = tokio::net::TcpListener::bind(&args.control)
             .await
             .map_err(|e| start(&e))?;
@@ -82,16 +113,32 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
             endpoints["robot_state"] = state.to_string().into();
         }
         // Kept for as long as the cell runs.
+        let mut ur_ports = None;
         let _ur_server = match config.robot_protocol {
             RobotProtocol::Ur => {
                 let ur = crate::mock::ur::MockUr::new(cell.robot.clone(), Default::default());
                 let server = ur.serve().await.map_err(|e| start(&e))?;
                 endpoints["ur_rtde"] = server.rtde_addr().to_string().into();
                 endpoints["ur_script"] = server.script_addr().to_string().into();
+                ur_ports = Some((server.rtde_addr().port(), server.script_addr().port()));
                 Some((ur, server))
             }
             _ => None,
         };
+        if let Some(path) = &args.write_config {
+            let text =
+                serve_config(&cell, &config, ur_ports, &args.state_dir).map_err(|message| {
+                    MockCellCliError::WriteConfig {
+                        path: path.clone(),
+                        message,
+                    }
+                })?;
+            std::fs::write(path, text).map_err(|e| MockCellCliError::WriteConfig {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+            endpoints["config"] = path.display().to_string().into();
+        }
         let _ = writeln!(out, "{endpoints}");
         let _ = out.flush();
         let cell = std::sync::Arc::new(cell);
@@ -107,6 +154,53 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         }
         Ok(())
     })
+}
+
+/// The documented example configuration, the base of the one `--write-config` writes.
+const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
+
+/// The daemon configuration for this cell: the example configuration with the robot and
+/// sensor links at the cell's endpoints, the cell's world as `[sim]` and `state_dir` (made
+/// absolute). Checked as `serve` checks it before it is returned.
+pub fn serve_config(
+    cell: &MockCell,
+    config: &MockCellConfig,
+    ur_ports: Option<(u16, u16)>,
+    state_dir: &std::path::Path,
+) -> Result<String, String> {
+    let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(|e| e.to_string())?;
+    raw.links.robot.link = match (cell.simple_message_link(), ur_ports) {
+        (Some(link), _) => LinkConfig::SimpleMessage(link),
+        (None, Some((rtde_port, script_port))) => LinkConfig::Ur(UrLinkConfig {
+            rtde_port,
+            script_port,
+            // The simulated arm's maximum, so the campaign's percentages mean the same.
+            max_joint_speed_deg_s: config.max_joint_speed_deg_s,
+            max_joint_accel_deg_s2: (20.0 * config.max_joint_speed_deg_s).min(100_000.0),
+            ..UrLinkConfig::new(cell.robot_addr().ip().to_string())
+        }),
+        (None, None) => LinkConfig::Tcp {
+            address: cell.robot_addr().to_string(),
+        },
+    };
+    raw.links.sensor.address = cell.sensor_addr().to_string();
+    raw.state.directory = if state_dir.is_absolute() {
+        state_dir.to_path_buf()
+    } else {
+        std::env::current_dir()
+            .map_err(|e| format!("the current directory: {e}"))?
+            .join(state_dir)
+    };
+    raw.sim = Some(config.sim.clone());
+    let body = toml::to_string(&raw).map_err(|e| e.to_string())?;
+    Settings::from_raw(raw).map_err(|(path, message)| format!("{path}: {message}"))?;
+    Ok(format!(
+        "# scpcal daemon configuration for the simulated cell that `scpcal mock-cell` serves\n\
+         # (written by `scpcal mock-cell --write-config`; run `scpcal serve --config FILE`).\n\
+         # Every key: config/reference.toml (`scpcal config --defaults`).\n\
+         # Units: millimetres and degrees. Poses use the convention \"trans-rz-ry-rx\":\n\
+         # T = Trans(x, y, z) · Rz(rz) · Ry(ry) · Rx(rx).\n\n{body}"
+    ))
 }
 
 /// Longest control line; longer ones close the connection.
@@ -157,6 +251,10 @@ pub fn control_command(line: &str, cell: &MockCell) -> String {
             Some(p) => format!("ok {}", placement(p)),
             None => "err the jig is at the last placement".into(),
         },
+        ["first-placement"] => {
+            cell.move_jig_to(0);
+            format!("ok {}", placement(0))
+        }
         ["joints"] => format!("ok {:?}", cell.robot.actual_joints_deg()),
         ["estop", w] | ["servo", w] | ["robot-silent", w] | ["never-settle", w] | ["sensor-silent", w] => {
             let Some(v) = on_off(Some(w)) else {
@@ -198,7 +296,7 @@ pub fn control_command(line: &str, cell: &MockCell) -> String {
             cell.sensor.faults().drop_link();
             "ok".into()
         }
-        ["help"] => "ok truth placement next-placement joints estop|servo|robot-silent|never-settle|sensor-silent on|off fault N miss-triggers N missing-string ID|none drop-links".into(),
+        ["help"] => "ok truth placement next-placement first-placement joints estop|servo|robot-silent|never-settle|sensor-silent on|off fault N miss-triggers N missing-string ID|none drop-links".into(),
         _ => format!("err unknown command `{}` (try help)", words[0]),
     }
 }

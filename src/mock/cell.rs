@@ -50,7 +50,7 @@ pub enum RobotProtocol {
     Motoman,
     /// ROS-Industrial simple_message, staubli_val3_driver.
     Staubli,
-    /// Universal Robots: RTDE state and URScript on the secondary interface (`mock::ur`).
+    /// Universal Robots: RTDE state and URScript on the secondary interface (protocol/ur.md).
     Ur,
 }
 
@@ -89,8 +89,30 @@ pub enum MockCellError {
     Sensor(#[from] MockSensorError),
     #[error("mock robot: {0}")]
     Robot(#[from] std::io::Error),
+    #[error("mock robot: cannot listen on {address}: {source}")]
+    RobotBind {
+        address: String,
+        source: std::io::Error,
+    },
     #[error("mock cell: {0}")]
     Config(String),
+}
+
+/// Where the cell's robot (line protocol) and sensor endpoints listen: `host:port`, port 0
+/// for a free one (the default, so that tests never collide).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MockCellEndpoints {
+    pub robot: String,
+    pub sensor: String,
+}
+
+impl Default for MockCellEndpoints {
+    fn default() -> Self {
+        MockCellEndpoints {
+            robot: "127.0.0.1:0".into(),
+            sensor: "127.0.0.1:0".into(),
+        }
+    }
 }
 
 /// A running simulated cell. Dropping it stops every endpoint.
@@ -129,6 +151,14 @@ impl Drop for OwnThread {
 impl MockCell {
     /// Builds the world and starts the endpoints on 127.0.0.1 (free ports).
     pub async fn start(config: &MockCellConfig) -> Result<MockCell, MockCellError> {
+        Self::start_at(config, &MockCellEndpoints::default()).await
+    }
+
+    /// [`MockCell::start`] with the robot and sensor endpoints at the given addresses.
+    pub async fn start_at(
+        config: &MockCellConfig,
+        endpoints: &MockCellEndpoints,
+    ) -> Result<MockCell, MockCellError> {
         if !(config.max_joint_speed_deg_s.is_finite() && config.max_joint_speed_deg_s > 0.0) {
             return Err(MockCellError::Config(
                 "max_joint_speed_deg_s must be positive".into(),
@@ -168,8 +198,14 @@ impl MockCell {
                 world.true_crossings(placement.load(Ordering::SeqCst), &q)
             })
         };
-        let sensor = MockSensor::spawn(source, config.sensor.clone()).await?;
-        let robot_tcp = robot.serve_tcp().await?;
+        let sensor = MockSensor::spawn_on(source, config.sensor.clone(), &endpoints.sensor).await?;
+        let robot_tcp = robot
+            .serve_tcp_on(&endpoints.robot)
+            .await
+            .map_err(|source| MockCellError::RobotBind {
+                address: endpoints.robot.clone(),
+                source,
+            })?;
         let robot_pty = if config.serve_pty {
             Some(robot.serve_pty()?)
         } else {

@@ -55,8 +55,13 @@ impl Default for MockSensorConfig {
 /// Why the mock sensor did not start.
 #[derive(Debug, thiserror::Error)]
 pub enum MockSensorError {
-    #[error("mock sensor: cannot bind 127.0.0.1:0: {0}")]
-    Bind(#[from] std::io::Error),
+    #[error("mock sensor: cannot listen on {address}: {source}")]
+    Bind {
+        address: String,
+        source: std::io::Error,
+    },
+    #[error("mock sensor: {0}")]
+    Io(#[from] std::io::Error),
     #[error("mock sensor: {0}")]
     Style(#[from] StyleError),
     #[error("mock sensor: unit_nm must be in 1..={MAX_UNIT_NM}, got {0}")]
@@ -137,11 +142,26 @@ impl MockSensor {
         source: CrossingSource,
         config: MockSensorConfig,
     ) -> Result<Self, MockSensorError> {
+        Self::spawn_on(source, config, "127.0.0.1:0").await
+    }
+
+    /// [`MockSensor::spawn`] on a given `host:port` (port 0: a free one).
+    pub async fn spawn_on(
+        source: CrossingSource,
+        config: MockSensorConfig,
+        address: &str,
+    ) -> Result<Self, MockSensorError> {
         config.style.validate()?;
         if !(1..=MAX_UNIT_NM).contains(&config.unit_nm) {
             return Err(MockSensorError::BadUnit(config.unit_nm));
         }
-        let listener = TcpListener::bind("127.0.0.1:0").await?;
+        let listener =
+            TcpListener::bind(address)
+                .await
+                .map_err(|source| MockSensorError::Bind {
+                    address: address.to_string(),
+                    source,
+                })?;
         let addr = listener.local_addr()?;
         let (drop_links, _) = watch::channel(0);
         let shared = Arc::new(Shared {

@@ -380,9 +380,9 @@ fn the_demo_runs_a_whole_campaign_and_prints_its_error() {
     assert!(out.status.success(), "{out:?}");
     let line = stdout
         .lines()
-        .find(|l| l.starts_with("error: position "))
+        .find(|l| l.starts_with("error against the simulated truth: position "))
         .unwrap_or_else(|| panic!("no error line: {stdout}"));
-    let mm: f64 = line["error: position ".len()..]
+    let mm: f64 = line["error against the simulated truth: position ".len()..]
         .split_whitespace()
         .next()
         .unwrap()
@@ -393,6 +393,37 @@ fn the_demo_runs_a_whole_campaign_and_prints_its_error() {
         stdout.contains("accepted calibration cal-000001"),
         "{stdout}"
     );
+    // A successful run prints nothing that reads as a failure, and names phases in words.
+    assert!(
+        !stdout.lines().any(|l| l.starts_with("error:")),
+        "a line starts with `error:` on success: {stdout}"
+    );
+    assert!(stdout.contains("phase: waiting for jig"), "{stdout}");
+    // The error line is the last one.
+    assert_eq!(stdout.lines().last(), Some(line), "{stdout}");
+}
+
+#[test]
+fn demo_json_prints_only_json_on_stdout() {
+    let out = std::process::Command::new(scpcal_bin())
+        .args(["demo", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {stdout}"));
+    let mm = summary["error"]["position_mm"]
+        .as_f64()
+        .expect("an error figure");
+    assert!(mm < 1.0, "{summary}");
+    assert_eq!(
+        summary["accepted"]["calibration"], "cal-000001",
+        "{summary}"
+    );
+    // The progress went to stderr.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("started campaign"), "{stderr}");
 }
 
 /// What systemd would receive: every datagram on the notify socket, read as it arrives (a

@@ -56,7 +56,12 @@ impl MockRobot {
     /// Listens on 127.0.0.1 on a free port; each connection is served until it closes, the
     /// server is dropped, or [`MockRobot::drop_links`] is called.
     pub async fn serve_tcp(&self) -> io::Result<MockTcpServer> {
-        let listener = TcpListener::bind("127.0.0.1:0").await?;
+        self.serve_tcp_on("127.0.0.1:0").await
+    }
+
+    /// [`MockRobot::serve_tcp`] on a given `host:port` (port 0: a free one).
+    pub async fn serve_tcp_on(&self, address: &str) -> io::Result<MockTcpServer> {
+        let listener = TcpListener::bind(address).await?;
         let addr = listener.local_addr()?;
         let robot = self.clone();
         let task = tokio::spawn(async move {
