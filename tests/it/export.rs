@@ -640,17 +640,14 @@ fn the_command_exports_the_active_a_chosen_or_a_reported_calibration() {
         .1;
     assert_eq!(kuka, doc);
 
-    // The campaign's result identified joint offsets: the export says so.
-    let campaign = state.join("campaigns/000001-default");
-    std::fs::create_dir_all(&campaign).unwrap();
-    std::fs::write(
-        campaign.join("result.json"),
-        r#"{"parameters": [
-            {"name": "sensor.x", "unit": "mm", "nominal": -17.0, "identified": -16.81, "change": 0.19},
-            {"name": "theta6", "unit": "deg", "nominal": 0.0, "identified": 0.031, "change": 0.031}
-        ]}"#,
-    )
-    .unwrap();
+    // The calibration identified a joint offset (its record's `robot`): the export says so.
+    let record_path = state.join("calibrations/cal-000001.json");
+    let mut record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&record_path).unwrap()).unwrap();
+    record["robot"] = serde_json::json!([
+        {"name": "theta6", "unit": "deg", "nominal": 0.0, "value": 0.031, "std": 0.004}
+    ]);
+    std::fs::write(&record_path, serde_json::to_vec_pretty(&record).unwrap()).unwrap();
     let mut a = args(ExportFormat::Fanuc, state);
     a.calibration = Some("cal-000001".into());
     let fanuc = run_to_string(&a).unwrap();

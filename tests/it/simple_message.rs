@@ -237,9 +237,9 @@ fn the_demo_runs_a_whole_campaign_over_simple_message() {
     assert!(out.status.success(), "{out:?}");
     let line = stdout
         .lines()
-        .find(|l| l.starts_with("error: position "))
+        .find(|l| l.starts_with("error against the simulated truth: position "))
         .unwrap_or_else(|| panic!("no error line: {stdout}"));
-    let mm: f64 = line["error: position ".len()..]
+    let mm: f64 = line["error against the simulated truth: position ".len()..]
         .split_whitespace()
         .next()
         .unwrap()
