@@ -64,7 +64,7 @@ pub(super) fn state_messages(
     count: u64,
 ) -> Vec<Message> {
     let mut out = vec![joint_position(joints_rad)];
-    if count % 5 == 0 {
+    if count.is_multiple_of(5) {
         out.push(topic(
             msg_type::STATUS,
             Body::Status(status_of(robot, true)),
