@@ -526,3 +526,20 @@ pub fn write_figure(name: &str, text: &str) {
         .unwrap_or_else(std::env::temp_dir);
     let _ = std::fs::write(target.join(name), text);
 }
+
+/// The demo's closing "error against the simulated truth: position X mm, ..." line of its
+/// stdout, and X; panics naming the output when the line is missing.
+pub fn demo_position_error(stdout: &str) -> (String, f64) {
+    const PREFIX: &str = "error against the simulated truth: position ";
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with(PREFIX))
+        .unwrap_or_else(|| panic!("no error line: {stdout}"));
+    let mm: f64 = line[PREFIX.len()..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    (line.to_string(), mm)
+}

@@ -235,15 +235,6 @@ fn the_demo_runs_a_whole_campaign_over_simple_message() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{out:?}");
-    let line = stdout
-        .lines()
-        .find(|l| l.starts_with("error against the simulated truth: position "))
-        .unwrap_or_else(|| panic!("no error line: {stdout}"));
-    let mm: f64 = line["error against the simulated truth: position ".len()..]
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let (line, mm) = crate::daemon_harness::demo_position_error(&stdout);
     assert!(mm < 1.0, "{line}");
 }

@@ -294,16 +294,7 @@ fn the_demo_runs_a_whole_campaign_over_the_ur_link() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{out:?}");
-    let line = stdout
-        .lines()
-        .find(|l| l.starts_with("error against the simulated truth: position "))
-        .unwrap_or_else(|| panic!("no error line: {stdout}"));
-    let mm: f64 = line["error against the simulated truth: position ".len()..]
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let (line, mm) = crate::daemon_harness::demo_position_error(&stdout);
     assert!(mm < 1.0, "{line}");
-    write_figure("ur-demo.txt", line);
+    write_figure("ur-demo.txt", &line);
 }
