@@ -165,8 +165,16 @@ async fn a_protective_stop_during_the_move_is_a_fault_and_stopj_is_sent() {
         }
         other => panic!("{other}"),
     }
+    // The secondary interface has no acknowledgement: "Acknowledged" means stopj was written, and
+    // the mock runs it a moment later (this raced under load in CI).
+    let (ur_mock, robot) = (rig.ur.clone(), rig.robot.clone());
+    bounded("stopj received and run", async move {
+        while ur_mock.counters().programs_received < 2 || robot.with_state(|s| s.in_motion()) {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
     assert_eq!(rig.ur.counters().programs_received, 2, "movej, then stopj");
-    assert!(!rig.robot.with_state(|s| s.in_motion()));
     // Ready again once the operator clears it; before that, no move is sent.
     assert!(matches!(
         ur.move_to(&target).await,
