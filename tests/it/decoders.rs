@@ -101,6 +101,34 @@ pub mod examples {
         lines
     }
 
+    /// The daemon's lines of the operator transcripts (replies and subscription lines), each
+    /// behind the byte that picks the command it answers (`checks::reply_commands`): the
+    /// command of the request line before it, or `status` for stream lines.
+    pub fn operator_reply() -> Vec<Vec<u8>> {
+        let commands = checks::reply_commands();
+        let mut out = Vec::new();
+        for block in fenced(&read_doc("protocol/operator.md"), "transcript") {
+            let mut pick = 0u8;
+            for line in block.lines() {
+                if let Some(request) = line.strip_prefix("> ") {
+                    let name = serde_json::from_str::<serde_json::Value>(request)
+                        .ok()
+                        .and_then(|v| v.get("cmd").and_then(|c| c.as_str()).map(str::to_owned));
+                    pick = commands
+                        .iter()
+                        .position(|c| Some(c.name()) == name.as_deref())
+                        .map_or(0, |i| i as u8);
+                } else if let Some(reply) = line.strip_prefix("< ") {
+                    let mut input = vec![pick];
+                    input.extend_from_slice(reply.as_bytes());
+                    out.push(input);
+                }
+            }
+        }
+        assert!(out.len() >= 15, "operator replies: {} lines", out.len());
+        out
+    }
+
     pub fn dataset() -> Vec<Vec<u8>> {
         let blocks = fenced(&read_doc("protocol/dataset.md"), "json");
         assert_eq!(blocks.len(), 1, "dataset example");
@@ -309,6 +337,9 @@ fn the_documented_examples_pass_the_checks() {
     for e in examples::operator() {
         checks::operator_request(&e);
     }
+    for e in examples::operator_reply() {
+        checks::operator_reply(&e);
+    }
     for e in examples::dataset() {
         checks::dataset(&e);
     }
@@ -356,6 +387,7 @@ fn the_fuzz_seeds_and_saved_crashes_pass_the_checks() {
         ("robot_codec", checks::robot_codec),
         ("sensor_codec", checks::sensor_codec),
         ("operator_request", checks::operator_request),
+        ("operator_reply", checks::operator_reply),
         ("dataset", checks::dataset),
         ("config", checks::config),
         ("ur_rtde", checks::ur_rtde),
@@ -654,6 +686,16 @@ proptest! {
     #[test]
     fn operator_mutated_requests(data in mutated(examples::operator())) {
         checks::operator_request(&data);
+    }
+
+    #[test]
+    fn operator_reply_arbitrary_bytes(data in bytes(1024)) {
+        checks::operator_reply(&data);
+    }
+
+    #[test]
+    fn operator_mutated_replies(data in mutated(examples::operator_reply())) {
+        checks::operator_reply(&data);
     }
 }
 

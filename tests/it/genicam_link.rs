@@ -208,6 +208,11 @@ async fn selection_and_refusals() {
     let mut s = open(&link_config("ip:127.0.0.1", GenicamConfig::default())).unwrap();
     let p = profile_of(s.trigger().await.unwrap());
     assert!(five_point_error_mm(&p) < 0.15);
+    // Each link below must be the device's only controller: a link left open keeps control
+    // (and its heartbeat), and the device refuses the next one a stream ("Controller
+    // privilege required"; the emulator hands control over only after its 3 s heartbeat
+    // timeout, so a shadowed, still-open link made this test depend on timing).
+    drop(s);
     // An output mode the device does not offer reads back as something else: refused.
     let mut bad = GenicamConfig {
         output_mode: Some("CalibratedC".into()),
@@ -216,6 +221,7 @@ async fn selection_and_refusals() {
     let mut s = open(&link_config("ip:127.0.0.1", bad.clone())).unwrap();
     let e = s.trigger().await.unwrap_err().to_string();
     assert!(e.contains("Scan3dOutputMode"), "{e}");
+    drop(s);
     // A mapping that puts z on the lateral axis gives no string at the right depth.
     bad.output_mode = None;
     bad.axes.y.axis = DeviceAxis::C;
@@ -341,20 +347,21 @@ fn genicam_link_against_the_aravis_emulator() {
 /// campaigns complete and the SCP error over GigE Vision is that over the TCP protocol's.
 fn a_whole_campaign_over_gige_vision_matches_the_tcp_sensor() {
     use scpcal::cli::demo::{run, DemoArgs, DemoSensor};
+    use scpcal::mock::cell::RobotProtocol;
     let demo = |sensor| {
         let args = DemoArgs {
             state_dir: None,
             seed: 1,
             joint_speed_deg_s: 3000.0,
             json: true,
+            robot_protocol: RobotProtocol::Line,
             sensor,
         };
         let mut out = Vec::new();
         run(&args, &mut out)
             .unwrap_or_else(|e| panic!("{sensor:?}: {e}\n{}", String::from_utf8_lossy(&out)));
-        let text = String::from_utf8(out).unwrap();
-        let json: serde_json::Value =
-            serde_json::from_str(&text[text.find("\n{").unwrap()..]).unwrap();
+        // With --json the output is the JSON document alone (the progress goes to stderr).
+        let json: serde_json::Value = serde_json::from_slice(&out).unwrap();
         json["error"]["position_mm"].as_f64().unwrap()
     };
     let started = Instant::now();

@@ -23,6 +23,7 @@ const TARGETS: &[(&str, fn(&[u8]))] = &[
     ("robot_codec", checks::robot_codec),
     ("sensor_codec", checks::sensor_codec),
     ("operator_request", checks::operator_request),
+    ("operator_reply", checks::operator_reply),
     ("dataset", checks::dataset),
     ("config", checks::config),
     ("ur_rtde", checks::ur_rtde),

@@ -530,3 +530,76 @@ pub fn genicam_payload(data: &[u8]) {
         Err(e) => assert_error_text(&e, "genicam multipart"),
     }
 }
+
+/// Every command `scpcal ctl` can send, one per [`Command`] variant: the first byte of an
+/// [`operator_reply`] input picks the one the reply answers.
+pub fn reply_commands() -> Vec<scpcal::daemon::api::Command> {
+    use scpcal::daemon::api::Command;
+    vec![
+        Command::Status,
+        Command::Start { campaign: None },
+        Command::Continue,
+        Command::Abort,
+        Command::Resume,
+        Command::Result { campaign: None },
+        Command::Accept,
+        Command::Reject,
+        Command::History,
+        Command::Rollback {
+            calibration: "cal-0001".into(),
+        },
+        Command::Teach {
+            placement: "P1".into(),
+        },
+        Command::Verify,
+    ]
+}
+
+/// `protocol/operator.md`, the client's side: one reply line or subscription line from the
+/// daemon, read the way `scpcal ctl` reads it. The first byte picks the command the reply
+/// answers. Whatever is accepted as a typed reply writes back to the same typed reply
+/// (`Reply::from_wire` is the inverse of the engine's serialisation), and a stream line
+/// writes a line that reads back as the same kind.
+pub fn operator_reply(data: &[u8]) {
+    use scpcal::daemon::api::Reply as TypedReply;
+    use scpcal::daemon::operator::protocol::{Reply as WireReply, StreamLine};
+    let commands = reply_commands();
+    let (command, line) = match data.split_first() {
+        Some((&b, rest)) => (&commands[usize::from(b) % commands.len()], rest),
+        None => (&commands[0], data),
+    };
+    match serde_json::from_slice::<WireReply>(line) {
+        Ok(wire) => match wire.into_result() {
+            Ok(result) => match TypedReply::from_wire(command, result) {
+                Ok(typed) => {
+                    // Through a `Value`, not text, so the numbers are carried exactly.
+                    let value = serde_json::to_value(&typed).expect("a typed reply serialises");
+                    let again = TypedReply::from_wire(command, value).unwrap_or_else(|e| {
+                        panic!("{}: the reply it wrote is refused: {e}", command.name())
+                    });
+                    assert_eq!(again, typed, "{}: round trip", command.name());
+                }
+                Err(e) => assert_error_text(&e, "typed reply"),
+            },
+            Err(e) => assert_error_text(&e.message, "reply error"),
+        },
+        Err(e) => assert_error_text(&e, "reply line"),
+    }
+    match StreamLine::parse(line) {
+        Ok(stream_line) => {
+            let written = stream_line.to_line();
+            assert_eq!(written.last(), Some(&b'\n'));
+            let again = StreamLine::parse(&written[..written.len() - 1])
+                .unwrap_or_else(|e| panic!("a stream line it wrote is refused: {e}"));
+            // The same kind of line (numbers printed and read back may differ in the last
+            // bit: serde_json parses floats best-effort without `float_roundtrip`).
+            let kind = |l: &StreamLine| -> Option<String> {
+                let v: serde_json::Value =
+                    serde_json::from_slice(&l.to_line()).expect("stream lines are JSON");
+                v.get("event").and_then(|e| e.as_str()).map(str::to_owned)
+            };
+            assert_eq!(kind(&again), kind(&stream_line), "stream line round trip");
+        }
+        Err(e) => assert_error_text(&e, "stream line"),
+    }
+}
