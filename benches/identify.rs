@@ -13,11 +13,12 @@ use scpcal::core::data::{CalibrationData, Sample};
 use scpcal::core::identify::seed::{identify, SeedOptions};
 use scpcal::core::identify::ParamId;
 use scpcal::core::pose::Iso3;
-use scpcal::core::sim::{gaussian, SimCell, SimConfig};
+use scpcal::core::sim::gaussian;
+use scpcal::core::testkit;
 
 /// `total` samples spread over the default cell's placements, with disturbed jig poses.
 fn campaign(total: usize) -> (CalibrationData, Vec<Iso3>) {
-    let cell = SimCell::new(&SimConfig::default()).expect("default cell");
+    let cell = testkit::standard_cell();
     let placements = cell.truth.placements.len();
     let mut rng = StdRng::seed_from_u64(3);
     let mut samples = Vec::with_capacity(total);

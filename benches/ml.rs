@@ -8,13 +8,14 @@ use scpcal::core::data::CalibrationData;
 use scpcal::core::identify::ml::{solve, MlOptions};
 use scpcal::core::identify::ParamId;
 use scpcal::core::sim::{SimCell, SimConfig};
+use scpcal::core::testkit;
 use std::hint::black_box;
 
 /// The default cell with `samples` samples (three placements, wrist-only moves).
 fn dataset(samples: usize) -> CalibrationData {
     let config = SimConfig {
         poses_per_placement: samples.div_ceil(3),
-        ..SimConfig::default()
+        ..testkit::standard_config()
     };
     let mut data = SimCell::new(&config).unwrap().seeded_dataset().unwrap();
     data.samples.truncate(samples);

@@ -19,6 +19,8 @@
 //!     seed's (`seed`) with its Fig. 5 evaluation (`evaluation`).
 //!   - [`core::profile`]: laser profiles: finding the five strings, rendering synthetic ones.
 //!   - [`core::sim`]: a simulated cell with ground truth (the world the mocks serve).
+//!   - [`core::testkit`]: the standard cell, robot, jig and view that tests, benches and
+//!     examples share (never called by the product).
 //!   - [`core::visibility`]: how well one pose sees the jig: field-of-view margins, the sheet's
 //!     tilt against the strings, the quality gate's refusals under noise.
 //!   - [`core::lsq`]: the one damped least-squares kernel (five-point refinement, ML/MAP

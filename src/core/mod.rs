@@ -20,4 +20,5 @@ pub mod pose;
 pub mod profile;
 pub mod robot;
 pub mod sim;
+pub mod testkit;
 pub mod visibility;

@@ -8,7 +8,7 @@ use scpcal::core::five_point::{
     jig_pose_from_five_points, FivePointError, FivePointTolerances, Labelling,
 };
 use scpcal::core::pose::Iso3;
-use scpcal::core::sim::{SimCell, SimConfig};
+use scpcal::core::sim::SimCell;
 
 /// How a batch of simulated profiles went.
 #[derive(Debug, Default)]
@@ -62,7 +62,7 @@ fn run(cell: &SimCell, tol: &FivePointTolerances) -> Outcome {
 
 #[test]
 fn the_seed_campaign_gives_jig_poses_within_a_millimetre() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = scpcal::core::testkit::standard_cell();
     let total = 3 * 300;
     for (shortfall, min_accepted) in [(0.0, 0.65), (0.3, 0.85)] {
         let tol = FivePointTolerances {

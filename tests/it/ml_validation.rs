@@ -3,11 +3,11 @@
 use nalgebra::Vector2;
 use scpcal::core::identify::ml::{solve, MlOptions};
 use scpcal::core::identify::validation::leave_one_placement_out;
-use scpcal::core::sim::{SimCell, SimConfig};
+use scpcal::core::testkit;
 
 #[test]
 fn each_placement_is_predicted_to_the_noise_level() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = testkit::standard_cell();
     let data = cell.seeded_dataset().unwrap();
     let opts = MlOptions::default();
     let full = solve(&data, &opts).unwrap();
@@ -29,7 +29,7 @@ fn each_placement_is_predicted_to_the_noise_level() {
 
 #[test]
 fn a_placement_whose_jig_moved_stands_out() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = testkit::standard_cell();
     let mut data = cell.seeded_dataset().unwrap();
     // Placement B's jig was knocked half-way: its last four profiles are 0.4 mm off.
     for s in data.samples.iter_mut().filter(|s| s.placement == 1).skip(3) {
@@ -55,7 +55,7 @@ fn a_placement_whose_jig_moved_stands_out() {
 
 #[test]
 fn a_single_placement_has_nothing_to_leave_out() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = testkit::standard_cell();
     let mut data = cell.seeded_dataset().unwrap();
     data.samples.retain(|s| s.placement == 0);
     let opts = MlOptions::default();

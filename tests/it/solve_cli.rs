@@ -1,8 +1,7 @@
 //! `scpcal solve` as a user runs it: the built binary on dataset files the test writes.
 
 use scpcal::core::pose::Pose6;
-use scpcal::core::robot::DhJointDeg;
-use scpcal::core::sim::{SimCell, SimConfig};
+use scpcal::core::testkit;
 use scpcal::format::dataset::{to_json_string, Dataset};
 use serde_json::Value;
 use std::io::Write;
@@ -25,27 +24,9 @@ fn scpcal(args: &[&str]) -> Output {
         .expect("run scpcal")
 }
 
-/// The seed's experiment (3 placements x 7 wrist-only poses) in the simulated cell, without
-/// noise, jig error or robot error: the seed estimator must then find the true SCP.
-fn exact_cell() -> SimCell {
-    let zero = DhJointDeg {
-        theta_offset: 0.0,
-        d: 0.0,
-        a: 0.0,
-        alpha: 0.0,
-    };
-    let config = SimConfig {
-        sensor_sigma_mm: 0.0,
-        joint_sigma_deg: 0.0,
-        jig_manufacturing_sigma_mm: 0.0,
-        robot_errors: vec![zero; 6],
-        ..SimConfig::default()
-    };
-    SimCell::new(&config).expect("default cell")
-}
-
 fn seed_dataset() -> String {
-    to_json_string(&exact_cell().seeded_dataset().expect("dataset")).expect("valid dataset")
+    to_json_string(&testkit::exact_cell().seeded_dataset().expect("dataset"))
+        .expect("valid dataset")
 }
 
 #[test]
@@ -71,7 +52,7 @@ fn solve_json_reports_the_true_sensor_pose() {
         .iter()
         .all(|s| s["reason"].as_str().is_some_and(|r| !r.is_empty())));
     assert_eq!(report["solver"]["converged"], true);
-    let truth = Pose6::from_params(&exact_cell().truth.t_flange_sensor);
+    let truth = Pose6::from_params(&testkit::exact_cell().truth.t_flange_sensor);
     for (i, name) in Pose6::NAMES.iter().enumerate() {
         let got = report["sensor"][name]
             .as_f64()
@@ -101,7 +82,7 @@ fn solve_json_reports_the_true_sensor_pose() {
 
 #[test]
 fn noisy_default_cell_solves() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = testkit::standard_cell();
     let file = write_temp(
         to_json_string(&cell.seeded_dataset().unwrap())
             .unwrap()

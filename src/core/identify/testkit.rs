@@ -1,7 +1,8 @@
 //! Test support for the identification unit tests: a seed-like cell built from exact geometry,
 //! with the ground truth beside it and every sample's exact `t_sensor_jig`. Unlike `core::sim`
 //! it ignores the field of view (the estimators do not care whether a pose was measurable) and
-//! has no noise or jig error unless a test adds them.
+//! has no noise or jig error unless a test adds them. Everything outside these unit tests uses
+//! the standard cell of [`crate::core::testkit`].
 
 use crate::core::data::{CalibrationData, Sample};
 use crate::core::jig::{FivePoints, Jig};
