@@ -55,6 +55,9 @@ pub enum CtlCommand {
     },
     /// Stop the robot and end the campaign, keeping its samples (never needs the token).
     Abort,
+    /// Send STOP now without ending the campaign; a running step is dropped and the campaign
+    /// paused (never needs the token).
+    Stop,
     /// Continue a paused or interrupted campaign.
     Resume {
         /// Show progress until the campaign needs the operator.
@@ -89,6 +92,7 @@ impl CtlCommand {
             },
             CtlCommand::Continue { .. } => Command::Continue,
             CtlCommand::Abort => Command::Abort,
+            CtlCommand::Stop => Command::Stop,
             CtlCommand::Resume { .. } => Command::Resume,
             CtlCommand::Result { campaign } => Command::Result {
                 campaign: campaign.clone(),
@@ -448,6 +452,21 @@ impl Progress {
                 self.status.sensor = sensor.clone();
             }
             Event::Result { summary, .. } => notices.push(format!("result: {summary}")),
+            Event::StopNotDelivered { error, retrying_ms } => notices.push(format!(
+                "STOP did not get through ({error}); retrying for {} s",
+                retrying_ms / 1000
+            )),
+            Event::StopRetried {
+                delivered,
+                attempts,
+                error,
+            } => notices.push(match (delivered, error) {
+                (true, _) => format!("STOP got through at attempt {attempts}"),
+                (false, e) => format!(
+                    "STOP could not be delivered after {attempts} attempts ({}): stop the robot at the pendant",
+                    e.as_deref().unwrap_or("no reason")
+                ),
+            }),
         }
     }
 

@@ -20,6 +20,9 @@ pub enum Command {
     Continue,
     /// Stop any motion now and end the campaign, keeping every sample taken.
     Abort,
+    /// Send STOP now without ending the campaign: a running step is dropped and the campaign
+    /// paused; otherwise the campaign stays as it is.
+    Stop,
     /// Continue a paused or interrupted campaign from its next pose. Moves the robot.
     Resume,
     /// The last identification result of the current (or named) campaign.
@@ -49,6 +52,7 @@ impl Command {
             Command::Start { .. } => "start",
             Command::Continue => "continue",
             Command::Abort => "abort",
+            Command::Stop => "stop",
             Command::Resume => "resume",
             Command::Result { .. } => "result",
             Command::Accept => "accept",
@@ -62,11 +66,16 @@ impl Command {
 
     /// Whether the command needs the operator token when one is configured: everything that
     /// moves the robot, changes the active calibration or decides a campaign's outcome.
-    /// `abort` is deliberately exempt: stopping the robot must never wait for a password.
+    /// `abort` and `stop` are deliberately exempt: stopping the robot must never wait for a
+    /// password.
     pub fn needs_token(&self) -> bool {
         !matches!(
             self,
-            Command::Status | Command::Result { .. } | Command::History | Command::Abort
+            Command::Status
+                | Command::Result { .. }
+                | Command::History
+                | Command::Abort
+                | Command::Stop
         )
     }
 }
@@ -164,6 +173,17 @@ pub enum Event {
         campaign: String,
         summary: String,
     },
+    /// A STOP the daemon sent did not get through; it keeps trying for `retrying_ms`.
+    StopNotDelivered {
+        error: String,
+        retrying_ms: u64,
+    },
+    /// How the retries after a STOP that did not get through ended.
+    StopRetried {
+        delivered: bool,
+        attempts: u32,
+        error: Option<String>,
+    },
 }
 
 impl Event {
@@ -204,6 +224,7 @@ pub enum Reply {
     Continued(Continued),
     Resumed(Resumed),
     Aborted(Aborted),
+    Stopped(Stopped),
     Result(Box<CampaignResult>),
     Accepted(Activated),
     Rejected(Rejected),
@@ -239,14 +260,54 @@ pub struct Resumed {
     pub phase: Phase,
 }
 
+/// What became of the STOP sent for `abort` or `stop` (the fields both replies carry).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StopDelivery {
+    pub stop_sent: bool,
+    pub stop_attempts: u32,
+    pub first_stop_error: Option<String>,
+    pub stop_error: Option<String>,
+}
+
+fn one() -> u32 {
+    1
+}
+
+fn is_one(n: &u32) -> bool {
+    *n == 1
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Aborted {
     pub aborted: bool,
-    /// Whether the STOP reached the controller.
+    /// Whether a STOP reached the controller.
     pub stop_sent: bool,
+    /// STOPs sent; more than one when the first did not get through and the daemon kept
+    /// trying (absent: one).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub stop_attempts: u32,
+    /// Why the first STOP did not get through.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_stop_error: Option<String>,
+    /// Why the last STOP did not get through (only when none did).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stop_error: Option<String>,
+}
+
+/// `stop`: the STOP's fate, and whether a running step was dropped and the campaign paused.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stopped {
+    pub stop_sent: bool,
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub stop_attempts: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_stop_error: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_error: Option<String>,
+    /// The campaign was busy and is now paused (`resume` goes on).
+    pub campaign_paused: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -305,11 +366,24 @@ struct VerifiedWire {
 
 impl Reply {
     /// The answer to `abort`: whether the STOP reached the controller.
-    pub fn aborted(stop: &Result<(), crate::devices::robot::RobotError>) -> Self {
+    pub fn aborted(stop: StopDelivery) -> Self {
         Reply::Aborted(Aborted {
             aborted: true,
-            stop_sent: stop.is_ok(),
-            stop_error: stop.as_ref().err().map(|e| e.to_string()),
+            stop_sent: stop.stop_sent,
+            stop_attempts: stop.stop_attempts,
+            first_stop_error: stop.first_stop_error,
+            stop_error: stop.stop_error,
+        })
+    }
+
+    /// The answer to `stop`.
+    pub fn stopped(stop: StopDelivery, campaign_paused: bool) -> Self {
+        Reply::Stopped(Stopped {
+            stop_sent: stop.stop_sent,
+            stop_attempts: stop.stop_attempts,
+            first_stop_error: stop.first_stop_error,
+            stop_error: stop.stop_error,
+            campaign_paused,
         })
     }
 
@@ -323,6 +397,7 @@ impl Reply {
             Command::Continue => Reply::Continued(read(result)?),
             Command::Resume => Reply::Resumed(read(result)?),
             Command::Abort => Reply::Aborted(read(result)?),
+            Command::Stop => Reply::Stopped(read(result)?),
             Command::Result { .. } => Reply::Result(Box::new(read(result)?)),
             Command::Accept => Reply::Accepted(read(result)?),
             Command::Reject => Reply::Rejected(read(result)?),

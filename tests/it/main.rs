@@ -35,6 +35,7 @@ mod simple_message_faults;
 mod solve_cli;
 mod solve_report_doc;
 mod state_doc;
+mod stuck_motion;
 mod ur_daemon;
 mod ur_decoders;
 mod ur_doc;

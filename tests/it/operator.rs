@@ -236,6 +236,7 @@ impl EngineSide {
                 self.set_phase(Phase::Aborted);
                 Ok(json!({ "aborted": true, "stop_sent": true }))
             }
+            Command::Stop => Ok(json!({ "stop_sent": true, "campaign_paused": false })),
             Command::Resume => match phase {
                 Some(Phase::Paused | Phase::Interrupted) => {
                     self.set_phase(Phase::Measuring);

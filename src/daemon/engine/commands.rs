@@ -70,14 +70,19 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let Some(p) = phase.filter(|p| !p.is_terminal()) else {
                     return Err(EngineError::WrongPhase("no campaign is running".into()));
                 };
-                let stop = self.devices.robot.stop().await;
+                let stop = self.stop_robot(inbox).await;
                 self.transition(
                     Phase::Aborted,
                     Some(format!("aborted by the operator while {}", phase_name(p))),
                     inbox,
                 )
                 .await;
-                Ok(Reply::aborted(&stop))
+                Ok(Reply::aborted(super::delivery(&stop)))
+            }
+            Command::Stop => {
+                // Nothing runs between units of work: the campaign (if any) stays as it is.
+                let stop = self.stop_robot(inbox).await;
+                Ok(Reply::stopped(super::delivery(&stop), false))
             }
             Command::Accept => {
                 let cur = self.expect_phase(&[Phase::AwaitingDecision])?;

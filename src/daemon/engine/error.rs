@@ -1,12 +1,12 @@
 //! Why a unit of campaign work stops, typed. The text of each is what the campaign record's
 //! `reason` says (the operator edge), so an operator reads the cause and where it happened.
 
+use super::motion::{Outstanding, StandstillError, StopReport};
 use super::persist::PersistError;
 use crate::core::five_point::FivePointError;
 use crate::core::profile::ExtractionError;
 use crate::devices::robot::RobotError;
 use crate::devices::sensor::SensorError;
-use std::fmt;
 
 /// A device failed, or refused to move.
 #[derive(Debug, thiserror::Error)]
@@ -18,37 +18,13 @@ pub enum Fault {
     /// The controller answered but cannot move (e-stop, servos off, a fault code).
     #[error("{0}")]
     NotReady(String),
-    /// A move failed in a way that may leave the robot moving: a STOP was tried.
+    /// A move failed in a way that may leave the robot moving: a STOP was tried (and retried
+    /// while it did not get through).
     #[error("robot: {fault}; {stop}")]
     Stopped {
         fault: Box<RobotError>,
-        stop: StopAttempt,
+        stop: StopReport,
     },
-}
-
-/// The outcome of a STOP the engine sent on its own.
-#[derive(Debug)]
-pub enum StopAttempt {
-    Sent,
-    Failed(Box<RobotError>),
-}
-
-impl StopAttempt {
-    pub fn of(outcome: Result<(), RobotError>) -> Self {
-        match outcome {
-            Ok(()) => StopAttempt::Sent,
-            Err(e) => StopAttempt::Failed(Box::new(e)),
-        }
-    }
-}
-
-impl fmt::Display for StopAttempt {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            StopAttempt::Sent => f.write_str("STOP was sent"),
-            StopAttempt::Failed(e) => write!(f, "STOP could not be delivered: {e}"),
-        }
-    }
 }
 
 /// Why a measurement fails the quality gate (the pose is retaken, then skipped or paused on).
@@ -65,8 +41,16 @@ pub enum GateRefusal {
 pub enum StepError {
     #[error("preflight: {0}")]
     Preflight(Fault),
-    #[error("preflight: the robot is still moving (wait until it stops, then resume)")]
-    StillMoving,
+    /// The controller reports motion that the daemon did not command (nothing of its own is
+    /// outstanding): it is never stopped behind anyone's back.
+    #[error("preflight: the robot is moving, and not on the daemon's command (a jog at the pendant?); the daemon does not stop a motion it did not start: finish or stop that motion (`scpcal ctl stop` sends STOP), then resume")]
+    MovingNotOurs,
+    /// The daemon's own motion kept going and could not be stopped.
+    #[error("preflight: the robot is still moving after {was}, and the daemon could not stop it: {error}; stop the robot at the pendant or with `scpcal ctl stop`, make sure it stands still, then resume")]
+    OwnMotionNotStopped {
+        was: Outstanding,
+        error: StandstillError,
+    },
     #[error("pose {pose}: {fault}")]
     AtPose { pose: String, fault: Fault },
     #[error("sample {id}: {message}")]

@@ -3,8 +3,9 @@
 //! leads to.
 
 use super::current::Current;
-use super::error::{Fault, GateRefusal, StepError, StopAttempt};
+use super::error::{Fault, GateRefusal, StepError};
 use super::health::{DeviceHealth, Health};
+use super::motion::{after_failed_settle, move_may_be_on_its_way, stop_with_retry, Outstanding};
 use super::persist::Persist;
 use super::{Devices, Next};
 use crate::core::data::Sample;
@@ -20,44 +21,66 @@ use crate::devices::robot::{MoveTarget, RobotController, RobotError};
 use crate::devices::sensor::{LineSensor, Measurement};
 use crate::solve::SamplePose;
 
-/// Whether the robot may still be moving after a failed move: the MOVE may have arrived and
-/// the link went quiet. (A refused or limit-checked move never started; a settle deadline or
-/// a fault during the move already sent STOP.)
-fn may_still_move(e: &RobotError) -> bool {
-    matches!(
-        e,
-        RobotError::MoveUnconfirmed { .. }
-            | RobotError::Timeout { .. }
-            | RobotError::Disconnected { .. }
-            | RobotError::Connect { .. }
-    )
-}
-
 /// Moves to `q_deg`, waits until settled, reads the joints. If the move failed in a way that
-/// leaves the robot possibly moving with nobody watching, a STOP is attempted (never the move
-/// again) and its outcome is part of the fault.
+/// leaves the robot possibly moving with nobody watching, a STOP is attempted and retried
+/// while it does not get through (never the move again), its outcome part of the fault, and
+/// `own` notes the motion as the daemon's until it is seen stopped or a later move settles.
 pub async fn move_to_pose<R: RobotController, S>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
+    own: &mut Option<Outstanding>,
     q_deg: &[f64],
 ) -> Result<Vec<f64>, Fault> {
     let target = MoveTarget {
         joints_deg: q_deg.to_vec(),
         speed_pct: settings.speed_percent,
     };
-    match devices.robot.move_and_settle(&target).await {
-        Err(e) if may_still_move(&e) => {
-            let stop = StopAttempt::of(devices.robot.stop().await);
-            health.robot = DeviceHealth::Error(e.to_string());
-            return Err(Fault::Stopped {
-                fault: Box::new(e),
-                stop,
-            });
+    // Noted before the MOVE goes out, so that a step dropped while the robot moves (abort,
+    // stop, shutdown) leaves the motion marked as the daemon's.
+    let before = own.replace(Outstanding::Cancelled);
+    if let Err(e) = devices.robot.move_to(&target).await {
+        if !move_may_be_on_its_way(&e) {
+            // Refused or never sent: nothing new moves.
+            *own = before;
+            return health.robot(Err(e));
         }
-        moved => health.robot(moved)?,
-    };
+        *own = Some(Outstanding::UnconfirmedMove {
+            error: e.to_string(),
+        });
+        return Err(stopped(devices, health, e).await);
+    }
+    match devices.robot.wait_settled(&target.joints_deg).await {
+        Ok(_) => *own = None,
+        Err(e) => match after_failed_settle(&e) {
+            None => {
+                // The implementation's own STOP was acknowledged: nothing is left moving.
+                *own = None;
+                return health.robot(Err(e));
+            }
+            Some(outstanding) => {
+                // Still the daemon's even if the STOP now gets through: preflight checks
+                // that the robot stands still before anything else moves.
+                *own = Some(outstanding);
+                return Err(stopped(devices, health, e).await);
+            }
+        },
+    }
     health.robot(devices.robot.read_joints().await)
+}
+
+/// STOP (retried) after a move that failed and may have left the robot moving.
+async fn stopped<R: RobotController, S>(
+    devices: &mut Devices<R, S>,
+    health: &mut Health,
+    e: RobotError,
+) -> Fault {
+    let stop = stop_with_retry(&mut devices.robot, |_| {}).await;
+    health.robot = DeviceHealth::Error(e.to_string());
+    Fault::Stopped {
+        fault: Box::new(e),
+        stop,
+    }
 }
 
 /// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
@@ -109,6 +132,7 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
     settings: &Settings,
     persist: &Persist,
     cur: &mut Current,
+    own: &mut Option<Outstanding>,
     k: usize,
 ) -> Result<Next, StepError> {
     let p = cur.record.placement;
@@ -121,7 +145,7 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
     health
         .robot_ready(devices.robot.state().await)
         .map_err(at)?;
-    let joints_deg = move_to_pose(devices, health, settings, &q)
+    let joints_deg = move_to_pose(devices, health, settings, own, &q)
         .await
         .map_err(at)?;
     let mut last_reason = String::new();

@@ -9,14 +9,20 @@
 //! Safety rules, enforced here and nowhere else:
 //! - the robot moves only inside a `start`, `continue`, `resume` or `verify` that an operator
 //!   sent; the engine never moves at start-up, after a reconnect or after a restart;
-//! - `abort` drops the running step at once and sends STOP;
+//! - `abort` drops the running step at once and sends STOP; `stop` does the same and pauses
+//!   the campaign; a STOP that does not get through is retried for a few seconds, and the
+//!   operator is told at once;
+//! - a motion the daemon may have started and not seen end ([`motion::Outstanding`]) is
+//!   stopped by preflight before anything else moves; a motion it did not start is never
+//!   stopped on its own initiative (preflight pauses and says so);
 //! - every target passes the configured joint limits and speed cap in the robot client before
 //!   it reaches the wire.
 //!
 //! Where each concern lives: this file, the loop and the racing of work against commands;
 //! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
 //! `preflight`, the checks before motion and the planning glue; `measure`, a pose's
-//! measurement and the quality gate; `verify`; [`persist`], every store write on the blocking
+//! measurement and the quality gate; `verify`; [`motion`], the motion the daemon may have
+//! outstanding and the STOP it keeps trying; [`persist`], every store write on the blocking
 //! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
 
 mod commands;
@@ -24,6 +30,7 @@ mod current;
 pub mod error;
 pub mod health;
 mod measure;
+pub mod motion;
 pub mod persist;
 mod preflight;
 #[cfg(test)]
@@ -32,9 +39,10 @@ mod verify;
 
 use self::current::Current;
 use self::error::StepError;
-use self::health::Health;
+use self::health::{DeviceHealth, Health};
+use self::motion::{Outstanding, StopReport, STOP_RETRY_WINDOW};
 use self::persist::Persist;
-use super::api::{Command, EngineError, Event, Phase, Reply, Status};
+use super::api::{Command, EngineError, Event, Phase, Reply, Status, StopDelivery};
 use super::config::Settings;
 use super::handle::{EngineInbox, Request};
 use super::store::{CampaignRecord, ResultFile, Store, StoreError};
@@ -68,6 +76,8 @@ pub struct Engine<R, S> {
     /// The active calibration's id as the store last said, so that publishing the status (at
     /// every pose) reads no file; refreshed after every command, the only way it changes.
     active_calibration: Option<String>,
+    /// A motion the daemon commanded that may still be going on (see [`motion`]).
+    own_motion: Option<Outstanding>,
 }
 
 /// How often the engine's loop proves it is alive, ms.
@@ -115,7 +125,17 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             announced: Health::default(),
             heartbeat: Arc::new(AtomicU64::new(0)),
             active_calibration: None,
+            own_motion: None,
         };
+        // Nothing writes yet: what a killed writer left half-written is nobody's now.
+        match super::atomic::remove_stale_temporaries(store.root()) {
+            Ok(removed) => {
+                for path in removed {
+                    tracing::warn!(path = %path.display(), "removed a stale temporary file");
+                }
+            }
+            Err(e) => tracing::warn!("cannot clean up stale temporary files: {e}"),
+        }
         engine.refresh_active_calibration();
         if let Some(id) = store.campaign_ids()?.pop() {
             let mut record = store.load_record(&id)?;
@@ -280,7 +300,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// SIGTERM: STOP if the robot may be moving, then persist the campaign as interrupted.
     async fn shut_down(&mut self, inbox: &EngineInbox, stop_motion: bool) {
         let stop = if stop_motion {
-            Some(error::StopAttempt::of(self.devices.robot.stop().await))
+            if self.own_motion.is_none() {
+                self.own_motion = Some(Outstanding::Cancelled);
+            }
+            Some(self.stop_robot(inbox).await)
         } else {
             None
         };
@@ -325,9 +348,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let settings = self.settings.clone();
         let health = &mut self.health;
         let persist = &self.persist;
+        let own = &mut self.own_motion;
         let outcome = match cur.record.phase {
             Phase::Preflight => {
-                let step = preflight::preflight(&mut self.devices, health, &settings, persist, cur);
+                let step =
+                    preflight::preflight(&mut self.devices, health, &settings, persist, cur, own);
                 race(step, &mut inbox.commands, &passive).await
             }
             Phase::Measuring if cur.needs_plan(&settings) => {
@@ -342,6 +367,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         &settings,
                         persist,
                         cur,
+                        own,
                         k,
                     );
                     race(step, &mut inbox.commands, &passive).await
@@ -363,14 +389,24 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Raced::Abort(req) => {
                 // The step was dropped above (inside `race`); stop whatever motion it started.
-                let stop = self.devices.robot.stop().await;
+                let stop = self.stop_robot(inbox).await;
                 self.transition(
                     Phase::Aborted,
                     Some("aborted by the operator".into()),
                     inbox,
                 )
                 .await;
-                let _ = req.reply.send(Ok(Reply::aborted(&stop)));
+                let _ = req.reply.send(Ok(Reply::aborted(delivery(&stop))));
+            }
+            Raced::Stop(req) => {
+                let was = self.current.as_ref().map(|c| c.record.phase);
+                let stop = self.stop_robot(inbox).await;
+                let reason = format!(
+                    "stopped by the operator while {} ({stop}); resume to go on",
+                    was.map(phase_name).unwrap_or_default()
+                );
+                self.transition(Phase::Paused, Some(reason), inbox).await;
+                let _ = req.reply.send(Ok(Reply::stopped(delivery(&stop), true)));
             }
             Raced::Closed => {}
         }
@@ -441,6 +477,33 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.announce(event, inbox);
     }
 
+    /// STOP for an operator's command or a shutdown, retried for [`STOP_RETRY_WINDOW`] while
+    /// it does not get through; subscribers hear at once when the first one did not, and how
+    /// the retries ended.
+    async fn stop_robot(&mut self, inbox: &EngineInbox) -> StopReport {
+        let events = inbox.events.clone();
+        let report = motion::stop_with_retry(&mut self.devices.robot, |e| {
+            let _ = events.send(Event::StopNotDelivered {
+                error: e.to_string(),
+                retrying_ms: STOP_RETRY_WINDOW.as_millis() as u64,
+            });
+        })
+        .await;
+        self.health.robot = match &report.outcome {
+            Ok(()) => DeviceHealth::Connected,
+            Err(e) => DeviceHealth::Error(e.to_string()),
+        };
+        if report.first_error.is_some() {
+            self.publish(inbox);
+            let _ = inbox.events.send(Event::StopRetried {
+                delivered: report.delivered(),
+                attempts: report.attempts,
+                error: report.outcome.as_ref().err().map(|e| e.to_string()),
+            });
+        }
+        report
+    }
+
     async fn handle(&mut self, req: Request, inbox: &EngineInbox) {
         let answer = self.execute(req.command, inbox).await;
         // Published before the answer: whoever reads the status after the reply sees the
@@ -461,7 +524,19 @@ struct Passive<'a> {
 enum Raced<T> {
     Done(T),
     Abort(Request),
+    /// `stop`: like abort, the step is dropped, but the campaign is paused rather than ended.
+    Stop(Request),
     Closed,
+}
+
+/// A STOP's outcome as the operator's reply states it.
+fn delivery(stop: &StopReport) -> StopDelivery {
+    StopDelivery {
+        stop_sent: stop.delivered(),
+        stop_attempts: stop.attempts,
+        first_stop_error: stop.first_error.clone(),
+        stop_error: stop.outcome.as_ref().err().map(|e| e.to_string()),
+    }
 }
 
 /// Runs `fut` while answering commands that do not need the devices. `abort` cancels it
@@ -480,6 +555,7 @@ async fn race<T>(
             req = commands.recv() => match req {
                 None => return Raced::Closed,
                 Some(req) if matches!(req.command, Command::Abort) => return Raced::Abort(req),
+                Some(req) if matches!(req.command, Command::Stop) => return Raced::Stop(req),
                 Some(req) => {
                     let answer = match &req.command {
                         Command::Status => Ok(Reply::Status(passive.status.clone())),

@@ -1,18 +1,21 @@
 //! Preflight and the planning glue. Preflight runs before the first move and on every resume:
-//! reachable, servo on, no e-stop, no fault, not moving; the sensor answers; every planned
-//! pose inside the limits; the predicted accuracy of the plan reaches the target. Pose
+//! reachable, servo on, no e-stop, no fault, not moving (a motion that is the daemon's own is
+//! stopped first, one that is not is left alone and paused on: see `motion`); the sensor
+//! answers (a connection gone stale while idle is reopened once); every planned pose inside
+//! the limits; the predicted accuracy of the plan reaches the target. Pose
 //! planning (`daemon::plan`) runs on a blocking thread: the a-priori plan at preflight, and
 //! the poses of each generated placement once its taught pose has located the jig.
 
 use super::current::Current;
 use super::error::StepError;
-use super::health::Health;
+use super::health::{DeviceHealth, Health};
+use super::motion::{stop_and_wait_standstill, Outstanding};
 use super::persist::Persist;
 use super::{Devices, Next};
 use crate::daemon::api::Phase;
 use crate::daemon::config::Settings;
 use crate::devices::robot::{MoveTarget, RobotController};
-use crate::devices::sensor::LineSensor;
+use crate::devices::sensor::{LineSensor, SensorError};
 use std::sync::Arc;
 
 /// Device state and limits before anything moves (see the module's note). The first pose's
@@ -23,6 +26,7 @@ pub async fn preflight<R: RobotController, S: LineSensor>(
     settings: &Arc<Settings>,
     persist: &Persist,
     cur: &mut Current,
+    own: &mut Option<Outstanding>,
 ) -> Result<Next, StepError> {
     let identity = health
         .robot(devices.robot.identify().await)
@@ -41,11 +45,29 @@ pub async fn preflight<R: RobotController, S: LineSensor>(
         .robot_ready(devices.robot.state().await)
         .map_err(StepError::Preflight)?;
     if state.in_motion {
-        return Err(StepError::StillMoving);
+        let Some(was) = own.clone() else {
+            return Err(StepError::MovingNotOurs);
+        };
+        // The daemon's own motion: stopped here, never moved on from while it runs.
+        match stop_and_wait_standstill(&mut devices.robot).await {
+            Ok(stop) => {
+                tracing::warn!(%was, %stop, "preflight stopped a motion the daemon had started");
+                *own = None;
+            }
+            Err(error) => {
+                health.robot = DeviceHealth::Error(error.to_string());
+                return Err(StepError::OwnMotionNotStopped { was, error });
+            }
+        }
     }
-    health
-        .sensor(devices.sensor.ping().await)
-        .map_err(StepError::Preflight)?;
+    let ping = match devices.sensor.ping().await {
+        // A connection that went stale while the daemon was idle (the sensor restarted) shows
+        // only now; the link reopens it on the next call, so one more try tells a stale link
+        // from a lost sensor.
+        Err(SensorError::LinkLost { .. }) => devices.sensor.ping().await,
+        first => first,
+    };
+    health.sensor(ping).map_err(StepError::Preflight)?;
     for (p, placement) in cur.record.plan.iter().enumerate() {
         for (k, q) in placement.poses_deg.iter().enumerate() {
             let target = MoveTarget {

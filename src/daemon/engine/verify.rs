@@ -4,6 +4,7 @@
 use super::error::Fault;
 use super::health::Health;
 use super::measure::{gate, move_to_pose, read_five_points};
+use super::motion::Outstanding;
 use super::{race, Devices, Engine, Passive, Raced};
 use crate::core::pose::Iso3;
 use crate::daemon::api::Reply;
@@ -45,6 +46,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             &mut self.devices,
             &mut self.health,
             &self.settings,
+            &mut self.own_motion,
             &plan.poses,
             &plan.t_flange_sensor,
         );
@@ -61,11 +63,20 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 );
             }
             Raced::Abort(abort) => {
-                let stop = self.devices.robot.stop().await;
+                let stop = self.stop_robot(inbox).await;
                 let _ = req.reply.send(Err(EngineError::WrongPhase(
                     "verify was aborted by the operator".into(),
                 )));
-                let _ = abort.reply.send(Ok(Reply::aborted(&stop)));
+                let _ = abort.reply.send(Ok(Reply::aborted(super::delivery(&stop))));
+            }
+            Raced::Stop(stop_req) => {
+                let stop = self.stop_robot(inbox).await;
+                let _ = req.reply.send(Err(EngineError::WrongPhase(
+                    "verify was stopped by the operator".into(),
+                )));
+                let _ = stop_req
+                    .reply
+                    .send(Ok(Reply::stopped(super::delivery(&stop), false)));
             }
             Raced::Closed => {}
         }
@@ -154,13 +165,14 @@ async fn verify_job<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
+    own: &mut Option<Outstanding>,
     poses: &[Vec<f64>],
     t_flange_sensor: &Iso3,
 ) -> Result<f64, VerifyError> {
     let mut origins = Vec::new();
     for q in poses {
         health.robot_ready(devices.robot.state().await)?;
-        let joints = move_to_pose(devices, health, settings, q).await?;
+        let joints = move_to_pose(devices, health, settings, own, q).await?;
         let points = read_five_points(devices, health, settings).await?;
         let (pose, _) = gate(settings, &points).map_err(|e| VerifyError::Refused(e.to_string()))?;
         let radians: Vec<f64> = joints.iter().map(|v| v.to_radians()).collect();

@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// Every `cmd` the server knows, in the order `protocol/operator.md` lists them.
-pub const COMMAND_NAMES: [&str; 13] = [
-    "status", "start", "continue", "abort", "resume", "result", "accept", "reject", "history",
-    "rollback", "teach", "verify", SUBSCRIBE,
+pub const COMMAND_NAMES: [&str; 14] = [
+    "status", "start", "continue", "abort", "stop", "resume", "result", "accept", "reject",
+    "history", "rollback", "teach", "verify", SUBSCRIBE,
 ];
 
 /// The one request that is not an engine command: it turns the connection into an event stream.
@@ -445,6 +445,7 @@ mod tests {
             Command::Start { campaign: None },
             Command::Continue,
             Command::Abort,
+            Command::Stop,
             Command::Resume,
             Command::Result { campaign: None },
             Command::Accept,

@@ -136,7 +136,15 @@ async fn serve_link<S: AsyncRead + AsyncWrite + Unpin>(robot: MockRobot, stream:
         let answer = match item {
             None | Some(Err(_)) => return,
             Some(Ok(Err(frame_error))) => robot.answer_bad_line(frame_error),
-            Some(Ok(Ok(frame))) => robot.answer(frame),
+            Some(Ok(Ok(frame))) => {
+                if let Some(hold) = robot.take_move_hold(&frame.message) {
+                    // Held on the wire: nothing else on this link is read meanwhile, and the
+                    // MOVE is acted on afterwards even if the host closed the link (a line in
+                    // flight is delivered whether or not its sender still waits).
+                    tokio::time::sleep(hold).await;
+                }
+                robot.answer(frame)
+            }
         };
         let reply = match answer {
             Answer::Reply(reply) => reply,
@@ -167,6 +175,14 @@ async fn serve_link<S: AsyncRead + AsyncWrite + Unpin>(robot: MockRobot, stream:
 }
 
 impl MockRobot {
+    /// The hold scripted for this request, if it is the MOVE that `hold_next_move` waits for.
+    fn take_move_hold(&self, request: &Request) -> Option<std::time::Duration> {
+        if !matches!(request, Request::MoveTo { .. }) {
+            return None;
+        }
+        self.with_state(|s| s.script.hold_next_move.take())
+    }
+
     fn answer(&self, frame: Frame<Request>) -> Answer {
         self.with_state(|s| {
             s.counters.requests += 1;
@@ -185,6 +201,9 @@ impl MockRobot {
                 {
                     s.record_move(*speed_pct, joints_deg, Instant::now());
                 }
+                return Answer::Nothing;
+            }
+            if s.script.ignore_stops && matches!(frame.message, Request::Stop) {
                 return Answer::Nothing;
             }
             let reply = s.execute(&frame.message, Instant::now());

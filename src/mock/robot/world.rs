@@ -66,6 +66,15 @@ pub struct FaultScript {
     /// not running, an unplugged cable). TCP only; set it and call `drop_links` to cut the
     /// current link too.
     pub refuse_links: bool,
+    /// Hold the next `MOVE` this long before acting on it (the link serves nothing else
+    /// meanwhile), then execute it whether or not its link is still open: a MOVE delivered
+    /// after the host's request timeout (a congested switch, a proxy, a serial adapter's
+    /// buffer), so the host may already have given up and sent STOP on a new link. One-shot.
+    pub hold_next_move: Option<Duration>,
+    /// Read `STOP` requests but neither execute nor answer them, while answering everything
+    /// else: the STOP that does not get through (lost on the wire, or a controller task that
+    /// services STOP and is wedged) while a motion goes on.
+    pub ignore_stops: bool,
 }
 
 /// What the mock saw, for tests to assert on.
