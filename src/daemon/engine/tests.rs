@@ -141,3 +141,142 @@ fn a_generated_placement_needs_its_plan_once_its_taught_pose_is_measured() {
     let explicit = campaign("default", &[1, 1], 0, &["A-01"]);
     assert!(!explicit.needs_plan(&s), "explicit poses are never planned");
 }
+
+mod motion {
+    use super::super::motion::*;
+    use crate::devices::robot::client::RobotClient;
+    use crate::devices::robot::config::{Backoff, ClientSettings, Settle};
+    use crate::devices::robot::transport::TcpConnector;
+    use crate::devices::robot::{LimitError, MotionLimits, RobotError, StopOutcome};
+    use crate::mock::robot::{MockRobot, MockRobotConfig, MockTcpServer};
+    use std::time::Duration;
+
+    fn deadline(stop: StopOutcome) -> RobotError {
+        RobotError::SettleDeadline {
+            deadline_ms: 600,
+            max_error_deg: 0.4,
+            in_motion: true,
+            stop,
+        }
+    }
+
+    #[test]
+    fn what_a_failed_move_leaves_outstanding() {
+        let lost = RobotError::Disconnected {
+            endpoint: "127.0.0.1:1".into(),
+            reason: "zero-byte read".into(),
+        };
+        assert!(
+            !move_may_be_on_its_way(&lost),
+            "a lost STATE before MOVE sends nothing"
+        );
+        let unconfirmed = RobotError::MoveUnconfirmed {
+            cause: Box::new(lost),
+        };
+        assert!(move_may_be_on_its_way(&unconfirmed));
+        assert_eq!(
+            after_failed_settle(&deadline(StopOutcome::Acknowledged)),
+            None
+        );
+        assert!(matches!(
+            after_failed_settle(&deadline(StopOutcome::Failed("no reply".into()))),
+            Some(Outstanding::StopNotDelivered { error }) if error == "no reply"
+        ));
+        let timeout = RobotError::Timeout {
+            verb: "STATE",
+            timeout_ms: 200,
+            attempts: 2,
+        };
+        assert!(matches!(
+            after_failed_settle(&timeout),
+            Some(Outstanding::UnconfirmedMove { .. })
+        ));
+        let refused = RobotError::Limit(LimitError::JointCount {
+            expected: 6,
+            got: 5,
+        });
+        assert_eq!(after_failed_settle(&refused), None);
+    }
+
+    async fn client_of(robot: &MockRobot) -> (MockTcpServer, RobotClient<TcpConnector>) {
+        let server = robot.serve_tcp().await.expect("mock robot listens");
+        let settings = ClientSettings {
+            request_timeout: Duration::from_millis(100),
+            connect_timeout: Duration::from_millis(200),
+            read_retries: 0,
+            backoff: Backoff::new(Duration::from_millis(5), Duration::from_millis(20), 2.0, 3)
+                .expect("backoff"),
+            settle: Settle {
+                tolerance_deg: 0.01,
+                consecutive_reads: 2,
+                poll_interval: Duration::from_millis(5),
+                deadline: Duration::from_millis(800),
+            },
+        };
+        let limits = MotionLimits {
+            joint_min_deg: vec![-170.0, -110.0, -140.0, -260.0, -110.0, -350.0],
+            joint_max_deg: vec![170.0, 110.0, 140.0, 260.0, 110.0, 350.0],
+            max_speed_pct: 50.0,
+        };
+        let connector = TcpConnector {
+            address: server.addr().to_string(),
+        };
+        let client = RobotClient::new(connector, settings, limits).expect("client");
+        (server, client)
+    }
+
+    fn hunting(robot: &MockRobot) {
+        robot.with_state(|s| s.start_hunting(tokio::time::Instant::now()));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn stop_is_retried_until_it_gets_through_and_the_first_failure_told_at_once() {
+        let robot = MockRobot::new(MockRobotConfig::default());
+        let (_server, mut client) = client_of(&robot).await;
+        hunting(&robot);
+        robot.faults(|f| f.ignore_stops = true);
+        let mut told = 0;
+        let switch = robot.clone();
+        let report = stop_with_retry(&mut client, |e| {
+            told += 1;
+            assert!(e.to_string().contains("STOP"), "{e}");
+            // The link recovers: the next attempt gets through.
+            switch.faults(|f| f.ignore_stops = false);
+        })
+        .await;
+        assert_eq!(told, 1);
+        assert!(report.delivered(), "{report}");
+        assert_eq!(report.attempts, 2, "{report}");
+        assert!(report.first_error.is_some());
+        assert!(!robot.with_state(|s| s.in_motion()));
+        assert_eq!(report.to_string(), "STOP was sent at attempt 2");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stop_that_never_gets_through_is_given_up_after_the_window() {
+        let robot = MockRobot::new(MockRobotConfig::default());
+        let (_server, mut client) = client_of(&robot).await;
+        hunting(&robot);
+        robot.faults(|f| f.ignore_stops = true);
+        let report = stop_with_retry(&mut client, |_| {}).await;
+        assert!(!report.delivered());
+        assert!(report.attempts > 1, "{report}");
+        assert!(
+            report
+                .to_string()
+                .starts_with("STOP could not be delivered ("),
+            "{report}"
+        );
+        assert!(robot.with_state(|s| s.in_motion()), "still moving");
+        match stop_and_wait_standstill(&mut client).await {
+            Err(StandstillError::StopFailed(_)) => {}
+            other => panic!("expected StopFailed, got {other:?}"),
+        }
+        robot.faults(|f| f.ignore_stops = false);
+        let stop = stop_and_wait_standstill(&mut client)
+            .await
+            .expect("stopped once STOP gets through");
+        assert_eq!(stop.attempts, 1);
+        assert!(!robot.with_state(|s| s.in_motion()));
+    }
+}

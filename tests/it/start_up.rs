@@ -1,0 +1,86 @@
+//! Issue 17's start-up findings: a sensor restarted while the daemon was idle costs no pause at
+//! the next `start` (preflight reopens the stale connection once), and temporary files the
+//! atomic writer left behind when it was killed are removed when the daemon starts.
+
+use super::daemon_harness::*;
+use scpcal::daemon::api::{Command, Phase};
+use std::time::Duration;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sensor_restarted_while_idle_costs_no_pause_at_the_next_start() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    start_named(&mut control, QUICK).await;
+    events.samples(1).await;
+    control.call(Command::Abort).await.expect("abort");
+    events.phase(|p| p == Phase::Aborted).await;
+    let connections = cell.sensor.stats().connections;
+    // The sensor restarts while the daemon is idle: its end of the connection closes.
+    cell.sensor.faults().drop_link();
+    // Time for the close to reach the daemon's socket, so that the next preflight meets a
+    // stale connection (what the test probes); the outcome asserted does not depend on it.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    start_named(&mut control, QUICK).await;
+    // Panics if the campaign pauses first ("sensor link lost").
+    let saved = events.saved.len();
+    events.samples(saved + 1).await;
+    assert!(
+        cell.sensor.stats().connections > connections,
+        "the daemon reopened the sensor connection"
+    );
+    daemon.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_atomic_writers_stale_temporaries_are_removed_at_start_up() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    let id = start_named(&mut control, QUICK).await;
+    events.samples(1).await;
+    daemon.stop().await;
+    let campaign = dir.path().join("campaigns").join(&id);
+    let dataset_before = std::fs::read(campaign.join("dataset.json")).expect("dataset.json");
+    // What a SIGKILL during a write leaves: the writer's `.NAME.tmpPID`, half-written.
+    let stale = [
+        campaign.join(".dataset.json.tmp4194301"),
+        dir.path().join(".active.json.tmp77"),
+    ];
+    let foreign = [
+        campaign.join("dataset.json.tmp5"),
+        campaign.join(".dataset.json.tmpold"),
+        dir.path().join("notes.txt"),
+    ];
+    for path in stale.iter().chain(&foreign) {
+        std::fs::write(path, &dataset_before[..dataset_before.len() / 2]).expect("write");
+    }
+    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let mut control = daemon.client().await;
+    // The engine cleans up before it publishes the campaign it found on disk.
+    let found = status(&mut control)
+        .await
+        .campaign
+        .expect("the campaign on disk");
+    assert_eq!(found.phase, Phase::Interrupted);
+    for path in &stale {
+        assert!(!path.exists(), "{} removed", path.display());
+    }
+    for path in &foreign {
+        assert!(
+            path.exists(),
+            "{} is not the writer's and stays",
+            path.display()
+        );
+    }
+    assert_eq!(
+        std::fs::read(campaign.join("dataset.json")).expect("dataset.json"),
+        dataset_before,
+        "the dataset itself is untouched"
+    );
+    daemon.stop().await;
+}
