@@ -196,7 +196,11 @@ async fn an_abort_keeps_trying_stop_and_says_at_once_that_the_first_did_not_get_
                 assert!(retrying_ms >= 1000, "{retrying_ms}");
                 break;
             }
-            Event::Phase { phase, reason, .. } if phase == Phase::Aborted => {
+            Event::Phase {
+                phase: Phase::Aborted,
+                reason,
+                ..
+            } => {
                 panic!("aborted before telling that STOP did not get through: {reason:?}")
             }
             _ => {}
@@ -215,16 +219,14 @@ async fn an_abort_keeps_trying_stop_and_says_at_once_that_the_first_did_not_get_
     assert!(reply["first_stop_error"].is_string(), "{reply}");
     assert!(cell.robot.counters().stops >= 1);
     loop {
-        match events.next().await.expect("the event stream goes on") {
-            Event::StopRetried {
-                delivered,
-                attempts,
-                ..
-            } => {
-                assert!(delivered && attempts >= 2);
-                break;
-            }
-            _ => {}
+        if let Event::StopRetried {
+            delivered,
+            attempts,
+            ..
+        } = events.next().await.expect("the event stream goes on")
+        {
+            assert!(delivered && attempts >= 2);
+            break;
         }
     }
     daemon.stop().await;
