@@ -38,7 +38,7 @@
 //! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
 //!   pure functions of the identified `t_flange_sensor`.
 //! - [`report`]: pure formatting of results: the ML report sections, the SVG picture, the
-//!   verdict against the `[acceptance]` criteria.
+//!   verdict against the `[acceptance]` criteria, UTC dates.
 //! - [`devices`]: links to the robot controller (`protocol/robot.md`) and the laser sensor
 //!   (`protocol/sensor.md`), each behind a trait.
 //!   - [`devices::robot::simple_message`]: ROS-Industrial simple_message to the ABB, Fanuc,
@@ -53,7 +53,8 @@
 //!   Universal Robots controller's RTDE server and script sink; `mock::genicam`: aravis's
 //!   GigE Vision device emulator as a 3D profiler, feature `genicam`).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service.
-//! - [`cli`]: the commands behind `src/main.rs`.
+//! - [`cli`]: the commands behind `src/main.rs` (`cli::ctl`: the operator's client, split
+//!   into arguments and dispatch, printing, following the event stream, output).
 //!
 //! Beside the code: `protocol/` (every wire and file format, and `geometry.md`: the frames and
 //! the jig), `docs/integrator.md` (setting up a cell), `config/` (`scpcal.toml`, the example;

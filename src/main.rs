@@ -16,8 +16,14 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    // The daemon logs its start line, readiness and shutdown at info; the other commands
+    // only warnings, so their output stays their report. RUST_LOG overrides both.
+    let default_level = match cli.command {
+        cli::Command::Serve(_) => "info",
+        _ => "warn",
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())

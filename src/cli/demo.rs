@@ -239,9 +239,13 @@ fn error_against(sensor: &Pose6, truth: &Pose6) -> (f64, [f64; 3]) {
 /// The result's verdict as text lines (`verdict: pass|fail` and one line per reason), when
 /// the result carries one (as `{verdict, reasons}` or as a bare word).
 pub fn verdict_lines(result: &serde_json::Value) -> Option<Vec<String>> {
-    let v = [&result["result"]["verdict"], &result["verdict"]]
-        .into_iter()
-        .find(|v| !v.is_null())?;
+    let v = [
+        &result["result"]["report"]["verdict"],
+        &result["result"]["verdict"],
+        &result["verdict"],
+    ]
+    .into_iter()
+    .find(|v| !v.is_null())?;
     let (word, reasons) = match v {
         serde_json::Value::String(word) => (word.as_str(), &serde_json::Value::Null),
         serde_json::Value::Object(o) => (o.get("verdict")?.as_str()?, &v["reasons"]),
@@ -405,7 +409,18 @@ async fn drive(cell: &MockCell, addr: &str, out: &mut dyn Write) -> Result<Finis
         .call(Command::Result { campaign: None })
         .await
         .map_err(err)?;
-    let accepted = control.call(Command::Accept).await.map_err(err)?;
+    // A result that fails its verdict is refused by `accept`: the demo says so and accepts
+    // it anyway, as an operator would with `ctl accept --force`, so the walk-through ends.
+    let accepted = match control.call(Command::Accept { force: false }).await {
+        Ok(accepted) => accepted,
+        Err(refused) => {
+            writeln!(out, "accept refused ({refused}); accepting with --force").map_err(err)?;
+            control
+                .call(Command::Accept { force: true })
+                .await
+                .map_err(err)?
+        }
+    };
     let sensor: Pose6 =
         serde_json::from_value(result["result"]["report"]["sensor"].clone()).map_err(err)?;
     Ok(Finished {

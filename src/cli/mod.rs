@@ -32,6 +32,9 @@ pub const EXIT_USAGE: u8 = 64;
 pub const EXIT_DATA: u8 = 65;
 /// The configuration is wrong (`EX_CONFIG`).
 pub const EXIT_CONFIG: u8 = 78;
+/// `scpcal solve --strict`: the result was computed and printed, and its verdict against the
+/// `[acceptance]` criteria is `fail`.
+pub const EXIT_VERDICT_FAIL: u8 = 3;
 
 /// On-site sensor-center-position calibration.
 #[derive(Debug, Parser)]

@@ -1,11 +1,13 @@
-//! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--json] [--report FILE.svg]`:
-//! the command's edge around [`crate::solve`]: arguments, reading the file, printing the
-//! report (and drawing it, `solve_svg`), exit codes.
+//! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--json] [--report FILE.svg]
+//! [--strict] [--acceptance FILE.toml]`: the command's edge around [`crate::solve`]:
+//! arguments, reading the file, printing the report with its verdict (and drawing it,
+//! `solve_svg`), exit codes (3: `--strict` and the verdict is `fail`).
 
-use super::{EXIT_DATA, EXIT_FAILURE, EXIT_USAGE};
+use super::{EXIT_CONFIG, EXIT_DATA, EXIT_FAILURE, EXIT_USAGE, EXIT_VERDICT_FAIL};
 use crate::core::data::CalibrationData;
 use crate::core::identify::ParamId;
 use crate::format::dataset::{Dataset, DatasetError, MAX_DATASET_BYTES};
+use crate::report::verdict::AcceptanceCriteria;
 use crate::solve::{self as solver, Method, Solution, SolveOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -37,6 +39,20 @@ pub struct SolveArgs {
     /// ML only: also estimate the jig's string geometry (the drilled holes' positions).
     #[arg(long)]
     pub estimate_jig: bool,
+    #[command(flatten)]
+    pub verdict: VerdictArgs,
+}
+
+/// How `scpcal solve` judges its result (`[acceptance]`, protocol/solve-report.md).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct VerdictArgs {
+    /// Exit with status 3 when the verdict is `fail` (the report is printed all the same).
+    #[arg(long)]
+    pub strict: bool,
+    /// Judge against the `[acceptance]` table of this TOML file (the daemon's configuration,
+    /// say; other tables are ignored). Default: the built-in criteria of config/reference.toml.
+    #[arg(long, value_name = "FILE.toml")]
+    pub acceptance: Option<PathBuf>,
 }
 
 /// Why a solve failed.
@@ -65,6 +81,10 @@ pub enum SolveError {
     },
     #[error("writing the report: {0}")]
     Output(std::io::Error),
+    #[error("--acceptance {path}: {message}")]
+    Acceptance { path: PathBuf, message: String },
+    #[error("the result fails its verdict (--strict): {0}")]
+    VerdictFailed(String),
 }
 
 impl SolveError {
@@ -75,6 +95,8 @@ impl SolveError {
                 EXIT_DATA
             }
             SolveError::Output(_) | SolveError::Report { .. } => EXIT_FAILURE,
+            SolveError::Acceptance { .. } => EXIT_CONFIG,
+            SolveError::VerdictFailed(_) => EXIT_VERDICT_FAIL,
         }
     }
 }
@@ -144,10 +166,12 @@ pub fn options(args: &SolveArgs, dataset: &Dataset) -> Result<SolveOptions, Solv
 pub fn solve(args: &SolveArgs) -> Result<Solution, SolveError> {
     let dataset = read_dataset(&args.dataset)?;
     let opts = options(args, &dataset)?;
-    let solution = solver::solve(&dataset, &opts).map_err(|source| SolveError::Solve {
+    let criteria = acceptance_criteria(&args.verdict)?;
+    let mut solution = solver::solve(&dataset, &opts).map_err(|source| SolveError::Solve {
         path: args.dataset.clone(),
         source,
     })?;
+    solution.report.judge(&criteria);
     if let Some(file) = &args.report {
         super::solve_svg::write_svg(file, &solution).map_err(|source| SolveError::Report {
             path: file.clone(),
@@ -170,5 +194,38 @@ pub fn run(args: &SolveArgs, out: &mut dyn Write) -> Result<(), SolveError> {
     };
     out.write_all(text.as_bytes())
         .and_then(|()| out.flush())
-        .map_err(SolveError::Output)
+        .map_err(SolveError::Output)?;
+    strict_outcome(&args.verdict, &report)
+}
+
+/// The `[acceptance]` criteria `--acceptance` names, or the defaults.
+pub fn acceptance_criteria(args: &VerdictArgs) -> Result<AcceptanceCriteria, SolveError> {
+    let Some(path) = &args.acceptance else {
+        return Ok(AcceptanceCriteria::default());
+    };
+    let bad = |message: String| SolveError::Acceptance {
+        path: path.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| bad(e.message().to_string()))?;
+    let criteria: AcceptanceCriteria = match table.get("acceptance") {
+        None => AcceptanceCriteria::default(),
+        Some(value) => value
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| bad(format!("[acceptance]: {}", e.message())))?,
+    };
+    criteria.validate().map_err(|e| bad(e.to_string()))?;
+    Ok(criteria)
+}
+
+/// `--strict`: a failing verdict is an error (after the report was printed).
+fn strict_outcome(args: &VerdictArgs, report: &solver::SolveReport) -> Result<(), SolveError> {
+    match &report.verdict {
+        Some(v) if args.strict && !v.passed() => {
+            Err(SolveError::VerdictFailed(v.reasons.join("; ")))
+        }
+        _ => Ok(()),
+    }
 }

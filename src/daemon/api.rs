@@ -28,7 +28,11 @@ pub enum Command {
         campaign: Option<String>,
     },
     /// Make the current result the active calibration. Changes the active calibration.
-    Accept,
+    /// A result whose verdict is `fail` is refused unless `force` (the history records it).
+    Accept {
+        #[serde(default)]
+        force: bool,
+    },
     /// Discard the current result.
     Reject,
     /// Accepted calibrations, newest first, with the active one marked.
@@ -39,6 +43,10 @@ pub enum Command {
     Teach { placement: String },
     /// A short check of the active calibration against the jig. Moves the robot.
     Verify,
+    /// The step before the first `start`: identify the controller, read its state and
+    /// joints, trigger the sensor once where the robot stands and say whether the jig is
+    /// seen. Never moves the robot.
+    Check,
 }
 
 impl Command {
@@ -51,22 +59,28 @@ impl Command {
             Command::Abort => "abort",
             Command::Resume => "resume",
             Command::Result { .. } => "result",
-            Command::Accept => "accept",
+            Command::Accept { .. } => "accept",
             Command::Reject => "reject",
             Command::History => "history",
             Command::Rollback { .. } => "rollback",
             Command::Teach { .. } => "teach",
             Command::Verify => "verify",
+            Command::Check => "check",
         }
     }
 
     /// Whether the command needs the operator token when one is configured: everything that
     /// moves the robot, changes the active calibration or decides a campaign's outcome.
-    /// `abort` is deliberately exempt: stopping the robot must never wait for a password.
+    /// `abort` is deliberately exempt: stopping the robot must never wait for a password;
+    /// `check` only reads the devices.
     pub fn needs_token(&self) -> bool {
         !matches!(
             self,
-            Command::Status | Command::Result { .. } | Command::History | Command::Abort
+            Command::Status
+                | Command::Result { .. }
+                | Command::History
+                | Command::Abort
+                | Command::Check
         )
     }
 }
@@ -210,11 +224,8 @@ pub enum Reply {
     History(History),
     RolledBack(RolledBack),
     Taught(Taught),
-    Verified {
-        calibration: String,
-        poses: usize,
-        max_deviation_mm: f64,
-    },
+    Verified(Verified),
+    Checked(Box<CheckReport>),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -255,6 +266,9 @@ pub struct CampaignResult {
     pub campaign: String,
     /// The campaign's `result.json`.
     pub result: crate::daemon::records::ResultFile,
+    /// The campaign's `report.txt`, the human report (`null` when the file is missing).
+    #[serde(default)]
+    pub report_text: Option<String>,
 }
 
 /// `accept`: the calibration now active.
@@ -295,12 +309,57 @@ pub struct Taught {
     pub joints_deg: Vec<f64>,
 }
 
+/// `verify`: how far the jig origin moved between the poses with the active calibration,
+/// against `[acceptance] max_verify_deviation_mm`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct VerifiedWire {
-    calibration: String,
-    poses: usize,
-    max_deviation_mm: f64,
+pub struct Verified {
+    pub calibration: String,
+    pub poses: usize,
+    /// Largest jig-origin deviation from the poses' mean, mm.
+    pub max_deviation_mm: f64,
+    /// The threshold it was judged against, mm.
+    pub threshold_mm: f64,
+    pub verdict: crate::report::verdict::Outcome,
+}
+
+/// `check`: what the devices say where the robot stands; nothing moved. Each item is `null`
+/// when it could not be had, and `problems` says why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckReport {
+    /// The controller as it identifies itself.
+    pub controller: Option<ControllerIdentity>,
+    /// Servo, e-stop, mode, fault and motion, in words.
+    pub state: Option<String>,
+    /// Whether the state allows a campaign to move the robot.
+    pub ready_for_motion: bool,
+    /// The joints, degrees.
+    pub joints_deg: Option<Vec<f64>>,
+    /// The frame counter of the one trigger.
+    pub sensor_frame: Option<u64>,
+    /// The five string points were found in the profile.
+    pub five_points: bool,
+    /// The jig's pose computed from them, `{J}` in `{P}` (mm, degrees, `trans-rz-ry-rx`).
+    pub t_sensor_jig: Option<crate::core::pose::Pose6>,
+    /// The sheet's tilt against the strings on faces AB and AC, degrees (0: square).
+    pub face_tilts_deg: Option<[f64; 2]>,
+    /// Five points found and the jig's pose computed.
+    pub jig_seen: bool,
+    /// What keeps `ok` false, one sentence each.
+    pub problems: Vec<String>,
+    /// What the operator should know although nothing failed (an ambiguous view).
+    pub warnings: Vec<String>,
+    /// Controller identified, ready for motion, joints read, jig seen.
+    pub ok: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerIdentity {
+    pub name: String,
+    pub protocol_version: u32,
+    pub axes: usize,
 }
 
 impl Reply {
@@ -324,19 +383,13 @@ impl Reply {
             Command::Resume => Reply::Resumed(read(result)?),
             Command::Abort => Reply::Aborted(read(result)?),
             Command::Result { .. } => Reply::Result(Box::new(read(result)?)),
-            Command::Accept => Reply::Accepted(read(result)?),
+            Command::Accept { .. } => Reply::Accepted(read(result)?),
             Command::Reject => Reply::Rejected(read(result)?),
             Command::History => Reply::History(read(result)?),
             Command::Rollback { .. } => Reply::RolledBack(read(result)?),
             Command::Teach { .. } => Reply::Taught(read(result)?),
-            Command::Verify => {
-                let v: VerifiedWire = read(result)?;
-                Reply::Verified {
-                    calibration: v.calibration,
-                    poses: v.poses,
-                    max_deviation_mm: v.max_deviation_mm,
-                }
-            }
+            Command::Verify => Reply::Verified(read(result)?),
+            Command::Check => Reply::Checked(Box::new(read(result)?)),
         })
     }
 }

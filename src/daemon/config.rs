@@ -18,6 +18,7 @@ use crate::core::sim::SimConfig;
 use crate::daemon::operator::{OperatorConfig, OperatorSettings};
 use crate::devices::robot::{AnyRobot, MotionLimits, MoveTarget, RobotLinkConfig};
 use crate::devices::sensor::{self, SensorLinkConfig};
+use crate::report::verdict::AcceptanceCriteria;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -49,6 +50,9 @@ pub struct RawConfig {
     /// The simulated cell `mock-cell` and `demo` serve (absent: the built-in default cell).
     #[serde(default)]
     pub sim: Option<SimConfig>,
+    /// When a result is good enough to accept, and `verify`'s threshold.
+    #[serde(default)]
+    pub acceptance: AcceptanceCriteria,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -280,6 +284,8 @@ pub struct Settings {
     /// How generated poses are chosen.
     pub plan: PlanOptions,
     pub sim: SimConfig,
+    /// `[acceptance]`: the verdict's criteria.
+    pub acceptance: AcceptanceCriteria,
 }
 
 impl Settings {
@@ -660,6 +666,35 @@ impl Settings {
             ));
         }
 
+        raw.acceptance.validate().map_err(|e| {
+            let message = e.to_string();
+            let field = match e {
+                crate::report::verdict::AcceptanceError::NotPositive(k) => k,
+                crate::report::verdict::AcceptanceError::BadRange => "variance_factor_range",
+            };
+            (FieldPath::at(&[key("acceptance"), key(field)]), message)
+        })?;
+        // `serve` opens (and creates) the directory: a path that is already a file, or
+        // cannot be looked at, is refused here so `check-config` refuses it too.
+        match std::fs::metadata(&raw.state.directory) {
+            Ok(m) if !m.is_dir() => {
+                return Err((
+                    FieldPath::at(&[key("state"), key("directory")]),
+                    format!(
+                        "{} exists and is not a directory",
+                        raw.state.directory.display()
+                    ),
+                ))
+            }
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err((
+                    FieldPath::at(&[key("state"), key("directory")]),
+                    format!("{}: {e}", raw.state.directory.display()),
+                ))
+            }
+            _ => {}
+        }
+
         let mut campaigns = BTreeMap::new();
         for (name, c) in &raw.campaigns {
             let base = [key("campaigns"), key(name)];
@@ -700,6 +735,7 @@ impl Settings {
             campaigns,
             plan: raw.plan,
             sim: raw.sim.unwrap_or_default(),
+            acceptance: raw.acceptance,
         })
     }
 }

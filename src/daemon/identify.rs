@@ -21,7 +21,8 @@ pub fn options(settings: &Settings, dataset_label: &str) -> SolveOptions {
     }
 }
 
-/// Identifies from the campaign's samples (`poses[i]`: sample `i`'s jig pose when known).
+/// Identifies from the campaign's samples (`poses[i]`: sample `i`'s jig pose when known) and
+/// judges the result against `[acceptance]`.
 pub fn identify(
     settings: &Settings,
     campaign: &str,
@@ -29,6 +30,9 @@ pub fn identify(
     dataset: &Dataset,
     poses: &[Option<SamplePose>],
 ) -> Result<ResultFile, SolveError> {
-    let solution = solve::solve_with_poses(dataset, poses, &options(settings, dataset_label))?;
-    Ok(ResultFile::new(campaign.to_string(), solution.report))
+    let mut report =
+        solve::solve_with_poses(dataset, poses, &options(settings, dataset_label))?.report;
+    // Every stored result carries its verdict against the configured `[acceptance]`.
+    report.judge(&settings.acceptance);
+    Ok(ResultFile::new(campaign.to_string(), report))
 }

@@ -4,6 +4,7 @@
 
 use super::api::Phase;
 use crate::core::pose::Pose6;
+use crate::report::verdict::Outcome;
 use crate::solve::{IdentifiedParameter, Method, ResultSummary, SolveReport};
 use serde::{Deserialize, Serialize};
 
@@ -78,6 +79,14 @@ pub struct CalibrationRecord {
     pub method: Method,
     /// The result's headline figures (`null` in records of versions before they were kept).
     pub summary: Option<ResultSummary>,
+    /// The result's verdict against `[acceptance]` when it was accepted (`null` in records
+    /// of versions before verdicts were kept).
+    #[serde(default)]
+    pub verdict: Option<Outcome>,
+    /// The result failed its verdict and the operator accepted it anyway (`ctl accept
+    /// --force`), at `accepted_unix_s`.
+    #[serde(default)]
+    pub forced: bool,
 }
 
 impl CalibrationRecord {
@@ -97,6 +106,8 @@ impl CalibrationRecord {
             robot: (!r.robot.is_empty()).then(|| r.robot.clone()),
             method: r.method,
             summary: Some(r.summary.clone()),
+            verdict: r.verdict.as_ref().map(|v| v.verdict),
+            forced: false,
         }
     }
 }

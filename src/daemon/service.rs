@@ -68,7 +68,37 @@ pub async fn serve_until(
 ) -> Result<(), ServeError> {
     let text = config::load_text(config_path)?;
     let settings = Arc::new(config::parse(&text, &config_path.display().to_string())?);
+    tracing::info!("{}", start_line(&settings, config_path));
     run(settings, text, shutdown).await
+}
+
+/// The one line `serve` logs at start: what runs, from which file, where it listens and
+/// keeps its state, and which devices it will talk to.
+pub fn start_line(settings: &Settings, config_path: &Path) -> String {
+    use crate::devices::robot::LinkConfig;
+    let robot = match &settings.links.robot.link {
+        LinkConfig::Tcp { address } => format!("line protocol tcp {address}"),
+        LinkConfig::Serial { port, baud, .. } => format!("line protocol serial {port} {baud} baud"),
+        LinkConfig::SimpleMessage(sm) => {
+            format!("simple_message {} at {}", sm.profile.name(), sm.host)
+        }
+        LinkConfig::Ur(ur) => format!(
+            "Universal Robots {} (RTDE {}, script {})",
+            ur.host, ur.rtde_port, ur.script_port
+        ),
+    };
+    let sensor = match settings.links.sensor.kind {
+        sensor::SensorKind::Tcp => format!("tcp {}", settings.links.sensor.address),
+        sensor::SensorKind::Genicam => format!("genicam {}", settings.links.sensor.address),
+    };
+    format!(
+        "scpcal {} (commit {}) starting: config {}, operator {}, state {}, robot {robot}, sensor {sensor}",
+        env!("CARGO_PKG_VERSION"),
+        env!("SCPCAL_GIT_COMMIT"),
+        config_path.display(),
+        settings.operator.listen,
+        settings.state_dir.display(),
+    )
 }
 
 /// The service proper, with its shutdown trigger supplied (tests and `demo` use their own).

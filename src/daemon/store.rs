@@ -243,6 +243,23 @@ impl Store {
         read_json(&path).map(Some)
     }
 
+    /// A campaign's `report.txt` (what `ctl result` prints), `None` when it is missing. At
+    /// most 1 MiB is read: the report of a few hundred samples is a few dozen kB.
+    pub fn load_report_text(&self, id: &str) -> Result<Option<String>, StoreError> {
+        use std::io::Read;
+        let path = self.campaign_dir(id).join("report.txt");
+        let file = match std::fs::File::open(&path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(StoreIoError::new("read", &path, e).into()),
+        };
+        let mut bytes = Vec::new();
+        file.take(1 << 20)
+            .read_to_end(&mut bytes)
+            .map_err(|e| StoreIoError::new("read", &path, e))?;
+        Ok(Some(String::from_utf8_lossy(&bytes).into_owned()))
+    }
+
     /// Stores an accepted calibration in the history and makes it active.
     pub fn accept(&self, mut record: CalibrationRecord) -> Result<CalibrationRecord, StoreError> {
         record.accepted_unix_s = now_unix_s();
@@ -350,6 +367,8 @@ mod tests {
             t_flange_sensor_std: None,
             robot: None,
             method: crate::solve::Method::Ml,
+            verdict: None,
+            forced: false,
             summary: None,
         }
     }

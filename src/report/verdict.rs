@@ -36,6 +36,11 @@ pub struct AcceptanceCriteria {
     pub min_samples: usize,
     /// Fewest placements of the jig with samples.
     pub min_placements: usize,
+    /// `scpcal ctl verify`: the largest jig-origin deviation between its poses that still
+    /// passes, mm. The seed cell's identified model leaves a largest 3-D jig-origin deviation
+    /// of 0.4-0.7 mm within a placement (`summary.max_origin_deviation_after_mm`), so 1 mm
+    /// leaves room for a fresh view without hiding a calibration that no longer fits.
+    pub max_verify_deviation_mm: f64,
 }
 
 impl Default for AcceptanceCriteria {
@@ -48,6 +53,7 @@ impl Default for AcceptanceCriteria {
             variance_factor_range: [0.1, 3.0],
             min_samples: 15,
             min_placements: 3,
+            max_verify_deviation_mm: 1.0,
         }
     }
 }
@@ -68,6 +74,7 @@ impl AcceptanceCriteria {
             ("max_rotation_std_deg", self.max_rotation_std_deg),
             ("max_lopo_rms_mm", self.max_lopo_rms_mm),
             ("max_lopo_residual_mm", self.max_lopo_residual_mm),
+            ("max_verify_deviation_mm", self.max_verify_deviation_mm),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(AcceptanceError::NotPositive(name));
@@ -113,10 +120,11 @@ pub enum Outcome {
 }
 
 /// One criterion, checked.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Check {
     /// The `[acceptance]` key.
-    pub criterion: &'static str,
+    pub criterion: String,
     /// The result's figure, `null` when it has none.
     pub figure: Option<f64>,
     /// The limit, in words (`<= 0.5 mm`, `in [0.3, 3]`).
@@ -127,7 +135,8 @@ pub struct Check {
 }
 
 /// The verdict: `pass` only when every check passed; `reasons` are the failed checks' messages.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Verdict {
     pub verdict: Outcome,
     pub reasons: Vec<String>,
@@ -167,7 +176,7 @@ fn at_most(
     let limit_text = format!("<= {limit} {unit}");
     match figure {
         Some(f) => Check {
-            criterion,
+            criterion: criterion.into(),
             figure: Some(f),
             passed: f <= limit,
             message: if f <= limit {
@@ -178,7 +187,7 @@ fn at_most(
             limit: limit_text,
         },
         None => Check {
-            criterion,
+            criterion: criterion.into(),
             figure: None,
             passed: false,
             message: format!(
@@ -191,7 +200,7 @@ fn at_most(
 
 fn at_least(criterion: &'static str, what: &str, figure: usize, limit: usize) -> Check {
     Check {
-        criterion,
+        criterion: criterion.into(),
         figure: Some(figure as f64),
         limit: format!(">= {limit}"),
         passed: figure >= limit,
@@ -207,7 +216,7 @@ fn at_least(criterion: &'static str, what: &str, figure: usize, limit: usize) ->
 pub fn judge(figures: &VerdictFigures, criteria: &AcceptanceCriteria) -> Verdict {
     let mut checks = Vec::new();
     checks.push(Check {
-        criterion: "uncertainty",
+        criterion: "uncertainty".into(),
         figure: None,
         limit: "the estimator gives one".into(),
         passed: figures.has_uncertainty,
@@ -263,7 +272,7 @@ pub fn judge(figures: &VerdictFigures, criteria: &AcceptanceCriteria) -> Verdict
     let [lo, hi] = criteria.variance_factor_range;
     let vf = finite(figures.variance_factor);
     checks.push(Check {
-        criterion: "variance_factor_range",
+        criterion: "variance_factor_range".into(),
         figure: vf,
         limit: format!("in [{lo}, {hi}]"),
         passed: vf.is_some_and(|v| (lo..=hi).contains(&v)),
@@ -290,6 +299,30 @@ pub fn judge(figures: &VerdictFigures, criteria: &AcceptanceCriteria) -> Verdict
         },
         reasons,
         checks,
+    }
+}
+
+/// `verify`'s verdict: the largest jig-origin deviation between its poses against
+/// `max_verify_deviation_mm`.
+pub fn judge_verify(max_deviation_mm: f64, criteria: &AcceptanceCriteria) -> Verdict {
+    let check = at_most(
+        "max_verify_deviation_mm",
+        "largest jig-origin deviation between the verify poses",
+        Some(max_deviation_mm),
+        criteria.max_verify_deviation_mm,
+        "mm",
+    );
+    Verdict {
+        verdict: if check.passed {
+            Outcome::Pass
+        } else {
+            Outcome::Fail
+        },
+        reasons: (!check.passed)
+            .then(|| check.message.clone())
+            .into_iter()
+            .collect(),
+        checks: vec![check],
     }
 }
 
@@ -396,6 +429,7 @@ mod tests {
             variance_factor_range: [0.0, 1e9],
             min_samples: 0,
             min_placements: 0,
+            max_verify_deviation_mm: 1e9,
         };
         let v = judge(&seed, &loose);
         assert_eq!(v.verdict, Outcome::Fail);
@@ -464,6 +498,26 @@ mod tests {
             assert!(text.contains(needle), "{needle} not in\n{text}");
         }
         assert_eq!(v.reasons.len(), 5);
+    }
+
+    #[test]
+    fn verify_passes_within_its_threshold_only() {
+        let c = AcceptanceCriteria::default();
+        assert!(judge_verify(0.42, &c).passed());
+        let v = judge_verify(1.7, &c);
+        assert!(!v.passed());
+        assert!(
+            v.reasons[0].contains("1.7000 mm exceeds 1 mm (max_verify_deviation_mm)"),
+            "{v:?}"
+        );
+        assert!(!judge_verify(f64::NAN, &c).passed());
+    }
+
+    #[test]
+    fn a_verdict_round_trips_through_json() {
+        let v = judge(&good(), &AcceptanceCriteria::default());
+        let back: Verdict = serde_json::from_value(serde_json::to_value(&v).unwrap()).unwrap();
+        assert_eq!(back, v);
     }
 
     #[test]

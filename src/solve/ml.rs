@@ -150,5 +150,6 @@ fn report(
         evaluation,
         residuals,
         ml: Some(ml),
+        verdict: None,
     }
 }

@@ -12,6 +12,7 @@ use crate::core::identify::seed::SeedResult;
 use crate::core::identify::ParamId;
 use crate::core::pose::{Pose6, POSE_CONVENTION};
 use crate::core::robot::RobotModel;
+use crate::report::verdict::{self, AcceptanceCriteria, Verdict};
 use serde::{Deserialize, Serialize};
 use std::fmt::{self, Write as _};
 
@@ -69,6 +70,10 @@ pub struct SolveReport {
     /// per string, validation), at the top level of the JSON.
     #[serde(flatten)]
     pub ml: Option<crate::report::ml::MlSection>,
+    /// The verdict against the `[acceptance]` criteria ([`SolveReport::judge`]); absent only
+    /// in results stored before verdicts were kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verdict: Option<Verdict>,
 }
 
 /// One estimated parameter at the edge.
@@ -220,11 +225,27 @@ impl SolveReport {
         })
     }
 
-    /// One line for events and logs: the identified sensor pose.
+    /// Judges the report against `criteria` and keeps the verdict in it (a verdict already
+    /// there is replaced). The figures are read from the report's own JSON, as a reader of
+    /// `--json` would read them.
+    pub fn judge(&mut self, criteria: &AcceptanceCriteria) -> &Verdict {
+        self.verdict = None;
+        let figures = serde_json::to_value(&*self)
+            .map(|json| verdict::figures_from_report(&json))
+            .unwrap_or_default();
+        self.verdict.insert(verdict::judge(&figures, criteria))
+    }
+
+    /// One line for events and logs: the identified sensor pose, and the verdict.
     pub fn one_line(&self) -> String {
         let s = &self.sensor;
+        let verdict = match self.verdict.as_ref().map(|v| v.verdict) {
+            Some(verdict::Outcome::Pass) => "; verdict: pass",
+            Some(verdict::Outcome::Fail) => "; verdict: fail",
+            None => "",
+        };
         format!(
-            "sensor x {:.3} y {:.3} z {:.3} mm, rx {:.4} ry {:.4} rz {:.4} deg",
+            "sensor x {:.3} y {:.3} z {:.3} mm, rx {:.4} ry {:.4} rz {:.4} deg{verdict}",
             s.x, s.y, s.z, s.rx, s.ry, s.rz
         )
     }
@@ -293,6 +314,7 @@ impl SolveReport {
             evaluation,
             residuals,
             ml: None,
+            verdict: None,
         }
     }
 
@@ -423,6 +445,10 @@ impl SolveReport {
         if let Some(ml) = &self.ml {
             writeln!(s)?;
             ml.write_details(s)?;
+        }
+        if let Some(v) = &self.verdict {
+            writeln!(s)?;
+            write!(s, "{}", v.to_text())?;
         }
         Ok(())
     }

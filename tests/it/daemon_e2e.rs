@@ -72,9 +72,38 @@ pub(super) async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &
     ] {
         assert!((f - t).abs() < 0.2, "{found:?} vs {truth:?}");
     }
-    let accepted = control.call(Command::Accept).await.unwrap();
+    // The result carries its verdict, with the human report beside it; a failing one is
+    // refused without --force and the history records the forcing.
+    let verdict = result["result"]["report"]["verdict"]["verdict"]
+        .as_str()
+        .expect("the result carries a verdict")
+        .to_string();
+    assert!(
+        result["report_text"]
+            .as_str()
+            .is_some_and(|t| t.contains(&format!("verdict: {verdict}"))),
+        "{}",
+        result["report_text"]
+    );
+    let passed = verdict == "pass";
+    if !passed {
+        let refused = control
+            .call(Command::Accept { force: false })
+            .await
+            .expect_err("a failing result is refused");
+        assert!(
+            refused.to_string().contains("fails its verdict"),
+            "{refused}"
+        );
+    }
+    let accepted = control
+        .call(Command::Accept { force: !passed })
+        .await
+        .unwrap();
     let history = control.call(Command::History).await.unwrap();
     assert_eq!(history["active"], accepted["calibration"]);
+    assert_eq!(history["calibrations"][0]["verdict"], verdict.as_str());
+    assert_eq!(history["calibrations"][0]["forced"], !passed);
     id
 }
 
@@ -312,7 +341,7 @@ async fn accept_then_rollback_keeps_the_whole_history() {
         let mut events = daemon.events().await;
         start_named(&mut control, QUICK).await;
         assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
-        let accepted = control.call(Command::Accept).await.unwrap();
+        let accepted = control.call(Command::Accept { force: true }).await.unwrap();
         calibrations.push(accepted["calibration"].as_str().unwrap().to_string());
         if round == 0 {
             // The operator puts the jig back at its first placement for the next campaign.
@@ -565,9 +594,12 @@ async fn no_ready_when_the_state_directory_is_unusable() {
         .output()
         .await
         .unwrap();
-    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    // A configuration error (78, in the unit's RestartPreventExitStatus), found by the same
+    // validation `check-config` runs, so systemd does not restart-loop on it.
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
     assert!(
-        String::from_utf8_lossy(&out.stderr).contains("state directory"),
+        String::from_utf8_lossy(&out.stderr).contains("state.directory: ")
+            && String::from_utf8_lossy(&out.stderr).contains("exists and is not a directory"),
         "{out:?}"
     );
     let heard = heard.take(Duration::from_millis(20)).await;
@@ -647,7 +679,7 @@ async fn an_accept_cut_short_by_a_power_loss_is_not_recorded_twice() {
     let mut events = daemon.events().await;
     let id = start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
-    let accepted = control.call(Command::Accept).await.unwrap();
+    let accepted = control.call(Command::Accept { force: true }).await.unwrap();
     daemon.stop().await;
     // The power went after the calibration and active.json were written, before the
     // campaign record said accepted: put the record back as it was on disk then.
@@ -660,7 +692,7 @@ async fn an_accept_cut_short_by_a_power_loss_is_not_recorded_twice() {
     let mut control = daemon.client().await;
     let found = status(&mut control).await.campaign.unwrap();
     assert_eq!(found.phase, Phase::AwaitingDecision);
-    let again = control.call(Command::Accept).await.unwrap();
+    let again = control.call(Command::Accept { force: true }).await.unwrap();
     assert_eq!(again["calibration"], accepted["calibration"]);
     let history = control.call(Command::History).await.unwrap();
     assert_eq!(
@@ -685,7 +717,7 @@ async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
     }
     start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
-    control.call(Command::Accept).await.unwrap();
+    control.call(Command::Accept { force: true }).await.unwrap();
 
     // The jig stays where the campaign ended; verify measures it from three poses.
     let checked = control.call(Command::Verify).await.unwrap();
@@ -727,8 +759,12 @@ async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
 /// after `check-config` had passed it.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn check_config_and_serve_accept_the_same_files() {
+    /// The sensor address of `config/scpcal.toml`.
+    const SENSOR_ADDRESS: &str = "192.168.10.30:7500";
     let dir = tempfile::tempdir().unwrap();
     let state = dir.path().join("state");
+    let state_file = dir.path().join("a-file");
+    std::fs::write(&state_file, "not a directory").unwrap();
     let good = EXAMPLE
         .replacen("listen = \"127.0.0.1:7411\"", "listen = \"127.0.0.1:0\"", 1)
         .replacen(
@@ -761,7 +797,33 @@ async fn check_config_and_serve_accept_the_same_files() {
                 .replacen("robust = \"none\"", "robust = \"huber:2\"", 1),
             false,
         ),
+        (
+            "sensor address without a port",
+            good.replacen(
+                &format!("address = {SENSOR_ADDRESS:?}"),
+                &format!("address = {:?}", SENSOR_ADDRESS.split(':').next().unwrap()),
+                1,
+            ),
+            false,
+        ),
+        (
+            "state directory that is a file",
+            good.replacen(
+                &format!("directory = {:?}", state.display().to_string()),
+                &format!("directory = {:?}", state_file.display().to_string()),
+                1,
+            ),
+            false,
+        ),
+        (
+            "acceptance criteria that cannot judge",
+            format!("{good}\n[acceptance]\nvariance_factor_range = [3.0, 1.0]\n"),
+            false,
+        ),
     ];
+    for (name, text, _) in &cases[1..] {
+        assert_ne!(text, &good, "{name}: the example changed: update this test");
+    }
     for (name, text, expected) in cases {
         let path = dir.path().join("scpcal.toml");
         std::fs::write(&path, &text).unwrap();

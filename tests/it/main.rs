@@ -41,3 +41,4 @@ mod ur_doc;
 mod ur_link;
 mod ur_python;
 mod visibility;
+mod walkthrough;

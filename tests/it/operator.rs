@@ -249,7 +249,7 @@ impl EngineSide {
                 None | Some("c-0001") => Ok(sample_result()),
                 Some(other) => Err(EngineError::NotFound(format!("campaign {other}"))),
             },
-            Command::Accept => Ok(json!({
+            Command::Accept { .. } => Ok(json!({
                 "calibration": "cal-0003",
                 "t_flange_sensor": sensor_pose(),
             })),
@@ -273,6 +273,22 @@ impl EngineSide {
                 "calibration": "cal-0002",
                 "poses": 3,
                 "max_deviation_mm": 0.04,
+                "threshold_mm": 1.0,
+                "verdict": "pass",
+            })),
+            Command::Check => Ok(json!({
+                "controller": {"name": "fake", "protocol_version": 1, "axes": 6},
+                "state": "servos on, e-stop released, automatic mode, fault none, standing still",
+                "ready_for_motion": true,
+                "joints_deg": [0.0, -30.0, 60.0, 0.0, 45.0, 0.0],
+                "sensor_frame": 1,
+                "five_points": true,
+                "t_sensor_jig": sensor_pose(),
+                "face_tilts_deg": [12.0, 14.0],
+                "jig_seen": true,
+                "problems": [],
+                "warnings": [],
+                "ok": true,
             })),
         }
     }
@@ -487,7 +503,10 @@ async fn every_command_round_trips_through_the_engine() {
         ErrorCode::NotFound
     );
     assert_eq!(
-        client.call(Command::Accept).await.expect("accept")["calibration"],
+        client
+            .call(Command::Accept { force: true })
+            .await
+            .expect("accept")["calibration"],
         "cal-0003"
     );
     client.call(Command::Reject).await.expect("reject");
@@ -1278,7 +1297,7 @@ async fn ctl_sends_the_token_from_its_file() {
     args.token_file = Some(path.clone());
     let (result, text) = run_ctl(args).await;
     result.expect("verify with token");
-    assert!(text.starts_with("verify: ok"), "{text}");
+    assert!(text.starts_with("verify       pass\n"), "{text}");
 
     #[cfg(unix)]
     {
@@ -1378,4 +1397,58 @@ async fn ctl_watch_shows_progress_until_the_stream_ends() {
     );
     assert!(text.contains("skipped pose P1-6"), "{text}");
     assert!(text.contains("the daemon is shutting down"), "{text}");
+}
+
+/// `ctl --connect` to something that is not the daemon: a listener that accepts and says
+/// nothing, one that answers garbage, one that hangs up. Each fails with a message naming the
+/// address as not the daemon's operator port, well within the bound (the handshake waits 5 s;
+/// a command's own reply timeout is 45 s).
+#[tokio::test]
+async fn ctl_to_something_that_is_not_the_daemon_says_so() {
+    async fn impostor(answer: Option<&'static [u8]>) -> SocketAddr {
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        tokio::spawn(async move {
+            let mut held = Vec::new();
+            while let Ok((mut stream, _)) = listener.accept().await {
+                match answer {
+                    Some(bytes) => {
+                        let mut line = Vec::new();
+                        let mut reader = BufReader::new(&mut stream);
+                        let _ = reader.read_until(b'\n', &mut line).await;
+                        let _ = stream.write_all(bytes).await;
+                        held.push(stream);
+                    }
+                    // Accept and say nothing, keeping the connection open.
+                    None => held.push(stream),
+                }
+            }
+        });
+        addr
+    }
+    let silent = impostor(None).await;
+    let garbage = impostor(Some(b"SSH-2.0-OpenSSH_9.2\r\n")).await;
+    let json_but_not_ours = impostor(Some(b"{\"hello\": \"world\"}\n")).await;
+    for (what, addr) in [
+        ("silent", silent),
+        ("garbage", garbage),
+        ("other JSON", json_but_not_ours),
+    ] {
+        let started = std::time::Instant::now();
+        let (result, _) = run_ctl(ctl_args(addr, CtlCommand::Status)).await;
+        let error = result.expect_err(what);
+        let message = error.to_string();
+        assert!(
+            message.contains(&addr.to_string())
+                && message.contains("is not the scpcal daemon's operator port"),
+            "{what}: {message}"
+        );
+        assert_eq!(error.exit_code(), 3, "{what}");
+        // A bound, not a timing figure: far below the 45 s reply timeout of a command.
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "{what}: took {:?}",
+            started.elapsed()
+        );
+    }
 }

@@ -586,7 +586,7 @@ mod daemon {
         // Verify where the jig was left measures that placement's planned poses, not its
         // taught pose alone (which made a spread of exactly 0).
         let mut control = OperatorClient::connect(&running.addr).await.unwrap();
-        control.call(Command::Accept).await.unwrap();
+        control.call(Command::Accept { force: true }).await.unwrap();
         let checked = control.call(Command::Verify).await.unwrap();
         assert_eq!(checked["poses"], 3, "{checked}");
         let spread = checked["max_deviation_mm"].as_f64().unwrap();

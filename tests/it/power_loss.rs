@@ -52,7 +52,10 @@ async fn operate_for(
                     control.call(Command::Continue).await.expect("continue");
                 }
                 Phase::AwaitingDecision => {
-                    control.call(Command::Accept).await.expect("accept");
+                    control
+                        .call(Command::Accept { force: true })
+                        .await
+                        .expect("accept");
                     tally.campaigns_finished += 1;
                     start_campaign(control, cell, tally).await;
                 }
@@ -203,7 +206,10 @@ async fn sigkill_at_random_points_loses_nothing_and_resume_goes_on_at_the_next_p
                 control.call(Command::Continue).await.expect("continue");
             }
             Phase::AwaitingDecision => {
-                control.call(Command::Accept).await.expect("accept");
+                control
+                    .call(Command::Accept { force: true })
+                    .await
+                    .expect("accept");
                 tally.campaigns_finished += 1;
                 start_campaign(&mut control, &cell, &mut tally).await;
             }

@@ -78,6 +78,7 @@ fn protocol_example_has_the_fields_of_a_real_report() {
         report: None,
         robust: None,
         estimate_jig: false,
+        verdict: Default::default(),
     };
     let real = serde_json::to_value(solve(&args).unwrap().report).unwrap();
     for key in ["skipped_samples", "outliers", "held"] {

@@ -23,6 +23,11 @@ fn every_example_parses() {
         .expect("the example shows an identified robot parameter");
     assert!(robot.iter().all(|p| p.std.is_some() && !p.name.is_empty()));
     assert!(cal.summary.is_some(), "the example shows a summary");
+    assert_eq!(
+        (cal.verdict, cal.forced),
+        (Some(scpcal::report::verdict::Outcome::Fail), true),
+        "the example shows a forced acceptance"
+    );
     let campaign: CampaignRecord = serde_json::from_str(blocks[1]).unwrap();
     assert_eq!(campaign.format, CampaignRecord::FORMAT);
     assert_eq!(campaign.sample_id(0, 2), "A-03");

@@ -79,14 +79,27 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 .await;
                 Ok(Reply::aborted(&stop))
             }
-            Command::Accept => {
+            Command::Accept { force } => {
                 let cur = self.expect_phase(&[Phase::AwaitingDecision])?;
                 let id = cur.record.id.clone();
                 let store = self.persist.store();
-                let result = store
+                let mut result = store
                     .load_result(&id)
                     .map_err(storage)?
                     .ok_or_else(|| EngineError::NotFound(format!("result of campaign {id}")))?;
+                // A result stored before verdicts were kept is judged now.
+                if result.report.verdict.is_none() {
+                    result.report.judge(&self.settings.acceptance);
+                }
+                let verdict = result.report.verdict.clone();
+                let failed = verdict.as_ref().is_some_and(|v| !v.passed());
+                if failed && !force {
+                    let reasons = verdict.map(|v| v.reasons.join("; ")).unwrap_or_default();
+                    return Err(EngineError::Invalid(format!(
+                        "the result of campaign {id} fails its verdict ({reasons}); \
+                         `reject` it, or `accept --force` to use it anyway (the history records that)"
+                    )));
+                }
                 // An accept cut short (power loss between the calibration file and the
                 // campaign record) already stored this campaign's calibration: make that one
                 // active rather than adding a second copy to the history.
@@ -99,7 +112,8 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     Some(c) => self.persist.write(move |s| s.rollback(&c.id)).await,
                     None => {
                         let cal_id = store.next_calibration_id().map_err(storage)?;
-                        let record = CalibrationRecord::from_result(cal_id, &result);
+                        let mut record = CalibrationRecord::from_result(cal_id, &result);
+                        record.forced = failed;
                         self.persist.write(move |s| s.accept(record)).await
                     }
                 }
@@ -160,6 +174,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                     joints_deg: joints,
                 }))
             }
+            Command::Check => self.check().await,
             Command::Verify => {
                 // `run` hands verify to `Engine::verify`, which races it against abort.
                 Err(EngineError::Invalid(
@@ -234,6 +249,7 @@ pub(super) fn passive_result(
     }
     match store.load_result(&id) {
         Ok(Some(result)) => Ok(Reply::Result(Box::new(CampaignResult {
+            report_text: store.load_report_text(&id).map_err(storage)?,
             campaign: id,
             result,
         }))),

@@ -68,16 +68,21 @@ pub async fn read_five_points<R, S: LineSensor>(
     settings: &Settings,
 ) -> Result<Result<FivePoints, GateRefusal>, Fault> {
     let reading = health.sensor(devices.sensor.trigger().await)?;
-    let extraction = match &reading {
+    Ok(extract(settings, &reading))
+}
+
+/// The five points of one reading, as the campaign finds them.
+pub fn extract(settings: &Settings, reading: &Measurement) -> Result<FivePoints, GateRefusal> {
+    let extraction = match reading {
         Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
         Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
     };
-    Ok(extraction
+    extraction
         .map(|e| e.points)
         .map_err(|source| GateRefusal::Extraction {
             frame: reading.frame_counter(),
             source,
-        }))
+        })
 }
 
 /// The quality gate: a jig pose from the five points whose two `h1` agree; the points come

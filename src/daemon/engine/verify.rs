@@ -52,10 +52,17 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Done(outcome) => {
                 let _ = req.reply.send(
                     outcome
-                        .map(|spread| Reply::Verified {
-                            calibration: plan.calibration,
-                            poses: plan.poses.len(),
-                            max_deviation_mm: spread,
+                        .map(|spread| {
+                            let criteria = &self.settings.acceptance;
+                            let verdict =
+                                crate::report::verdict::judge_verify(spread, criteria).verdict;
+                            Reply::Verified(crate::daemon::api::Verified {
+                                calibration: plan.calibration,
+                                poses: plan.poses.len(),
+                                max_deviation_mm: spread,
+                                threshold_mm: criteria.max_verify_deviation_mm,
+                                verdict,
+                            })
                         })
                         .map_err(|e| EngineError::Device(e.to_string())),
                 );

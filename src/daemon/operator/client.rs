@@ -18,7 +18,7 @@ use tokio::time::timeout;
 pub const MAX_REPLY_BYTES: usize = 16 << 20;
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 /// Longer than the server's default engine timeout, so the server's answer arrives first.
-const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(45);
+pub const DEFAULT_REPLY_TIMEOUT: Duration = Duration::from_secs(45);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {

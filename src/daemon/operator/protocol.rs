@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// Every `cmd` the server knows, in the order `protocol/operator.md` lists them.
-pub const COMMAND_NAMES: [&str; 13] = [
+pub const COMMAND_NAMES: [&str; 14] = [
     "status", "start", "continue", "abort", "resume", "result", "accept", "reject", "history",
-    "rollback", "teach", "verify", SUBSCRIBE,
+    "rollback", "teach", "verify", "check", SUBSCRIBE,
 ];
 
 /// The one request that is not an engine command: it turns the connection into an event stream.
@@ -447,7 +447,8 @@ mod tests {
             Command::Abort,
             Command::Resume,
             Command::Result { campaign: None },
-            Command::Accept,
+            Command::Accept { force: false },
+            Command::Accept { force: true },
             Command::Reject,
             Command::History,
             Command::Rollback {
@@ -457,6 +458,7 @@ mod tests {
                 placement: "P2".into(),
             },
             Command::Verify,
+            Command::Check,
         ];
         let mut names: Vec<&str> = commands.iter().map(Command::name).collect();
         names.dedup();

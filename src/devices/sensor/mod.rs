@@ -280,7 +280,22 @@ impl SensorLinkConfig {
             SensorKind::Tcp if self.genicam.is_some() => {
                 return err("genicam", "is for kind = \"genicam\" only");
             }
-            SensorKind::Tcp => {}
+            SensorKind::Tcp => {
+                // The TCP link connects to `host:port`; a bare host would only fail at the
+                // first trigger, after `serve` has started.
+                let port = self
+                    .address
+                    .rsplit_once(':')
+                    .filter(|(host, _)| !host.is_empty())
+                    .and_then(|(_, port)| port.parse::<u16>().ok())
+                    .filter(|port| *port > 0);
+                if port.is_none() {
+                    return err(
+                        "address",
+                        "must be host:port with a port in 1-65535 (e.g. \"192.168.0.20:7412\")",
+                    );
+                }
+            }
             SensorKind::Genicam => {
                 if let Err(reason) = genicam::DeviceSelector::parse(&self.address) {
                     return err("address", reason);
