@@ -13,7 +13,7 @@ use serde_json::{Map, Value};
 /// Every `cmd` the server knows, in the order `protocol/operator.md` lists them.
 pub const COMMAND_NAMES: [&str; 14] = [
     "status", "start", "continue", "abort", "stop", "resume", "result", "accept", "reject",
-    "history", "rollback", "teach", "verify", SUBSCRIBE,
+    "history", "rollback", "teach", "verify", "check", SUBSCRIBE,
 ];
 
 /// The one request that is not an engine command: it turns the connection into an event stream.
@@ -448,7 +448,8 @@ mod tests {
             Command::Stop,
             Command::Resume,
             Command::Result { campaign: None },
-            Command::Accept,
+            Command::Accept { force: false },
+            Command::Accept { force: true },
             Command::Reject,
             Command::History,
             Command::Rollback {
@@ -458,6 +459,7 @@ mod tests {
                 placement: "P2".into(),
             },
             Command::Verify,
+            Command::Check,
         ];
         let mut names: Vec<&str> = commands.iter().map(Command::name).collect();
         names.dedup();
