@@ -448,6 +448,24 @@ impl Progress {
                 self.status.sensor = sensor.clone();
             }
             Event::Result { summary, .. } => notices.push(format!("result: {summary}")),
+            Event::Retake {
+                pose,
+                retake,
+                retakes,
+                message,
+                ..
+            } => notices.push(format!(
+                "retake {retake}/{retakes} at pose {pose}: {message}"
+            )),
+            Event::Prediction { prediction, .. } => notices.push(format!(
+                "predicted SCP origin std {} ({}, {})",
+                prediction
+                    .sensor_origin_std_mm
+                    .map(|v| format!("{v:.3} mm"))
+                    .unwrap_or_else(|| "undetermined".into()),
+                prediction.stage,
+                prediction.basis
+            )),
         }
     }
 
@@ -541,7 +559,7 @@ fn phase_notice(c: &CampaignStatus) -> Option<String> {
     Some(match c.phase {
         Phase::Preflight | Phase::Measuring | Phase::Identifying => return None,
         Phase::WaitingForJig => format!(
-            "placement {} done: move the jig to the next placement, then `scpcal ctl continue`",
+            "move the jig to placement {}, then `scpcal ctl continue`",
             c.placement_name
         ),
         Phase::Paused => format!("paused: {reason}; `scpcal ctl resume` once it is cleared"),
@@ -842,6 +860,7 @@ mod tests {
             samples,
             planned: 21,
             reason: None,
+            prediction: None,
         }
     }
 

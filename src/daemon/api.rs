@@ -2,6 +2,7 @@
 //! it streams. The operator server translates its wire protocol (`protocol/operator.md`) into
 //! these; the engine never sees a socket.
 
+use crate::format::plan::{JigPoseSource, PlanFile};
 use serde::{Deserialize, Serialize};
 
 /// What an operator can ask the engine to do.
@@ -123,7 +124,8 @@ pub struct CampaignStatus {
     pub id: String,
     pub name: String,
     pub phase: Phase,
-    /// Placement being measured (0-based) and its name.
+    /// Placement being measured (0-based) and its name; while the campaign waits for the
+    /// jig, the placement the jig must be moved to.
     pub placement: usize,
     pub placement_name: String,
     pub placements: usize,
@@ -132,6 +134,94 @@ pub struct CampaignStatus {
     pub planned: usize,
     /// Why the campaign is paused, failed or interrupted.
     pub reason: Option<String>,
+    /// The latest accuracy prediction of the campaign's plan, and what it was made from.
+    #[serde(default)]
+    pub prediction: Option<Box<Prediction>>,
+}
+
+/// The predicted accuracy of a campaign's poses (the plan file's `prediction`, cut to what
+/// an operator reads) and where the jig poses behind it came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prediction {
+    /// When it was made: `preflight`, or `after <sample id>` (that sample located its jig).
+    pub stage: String,
+    /// Where the planner put each placement's jig, in campaign order.
+    pub jig_pose_source: Vec<JigPoseSource>,
+    /// `this cell` when every jig pose was measured on it; otherwise what the prediction
+    /// assumed instead, e.g. `simulated cell, not this cell (placements B, C)`.
+    pub basis: String,
+    /// Predicted standard deviation of the SCP origin, mm; `null` when not determined.
+    pub sensor_origin_std_mm: Option<f64>,
+    /// Set when the prediction misses `estimator.target_sensor_std_mm`.
+    pub warning: Option<String>,
+}
+
+impl Prediction {
+    /// The prediction a plan file holds, with its basis in words.
+    pub fn of_plan(file: &PlanFile) -> Prediction {
+        let sources: Vec<JigPoseSource> =
+            file.placements.iter().map(|p| p.jig_pose_source).collect();
+        let assumed: Vec<&str> = file
+            .placements
+            .iter()
+            .filter(|p| p.jig_pose_source != JigPoseSource::Measured)
+            .map(|p| p.name.as_str())
+            .collect();
+        let all_simulated = file
+            .placements
+            .iter()
+            .filter(|p| p.jig_pose_source != JigPoseSource::Measured)
+            .all(|p| p.jig_pose_source == JigPoseSource::SimulatedCell);
+        let basis = if assumed.is_empty() {
+            "this cell".to_string()
+        } else if all_simulated {
+            format!(
+                "simulated cell, not this cell (placements {})",
+                assumed.join(", ")
+            )
+        } else {
+            format!(
+                "assumed jig poses, not measured on this cell (placements {})",
+                assumed.join(", ")
+            )
+        };
+        Prediction {
+            stage: file.stage.clone(),
+            jig_pose_source: sources,
+            basis,
+            sensor_origin_std_mm: file.prediction.sensor_origin_std_mm,
+            warning: file.prediction.warning.clone(),
+        }
+    }
+
+    /// Whether every jig pose behind the prediction was measured on this cell.
+    pub fn is_of_this_cell(&self) -> bool {
+        self.jig_pose_source
+            .iter()
+            .all(|s| *s == JigPoseSource::Measured)
+    }
+}
+
+/// Why a measurement failed the quality gate, as a code for programs (the event's `message`
+/// has the details for people).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RefusalKind {
+    /// Fewer than five strings in the profile (one outside the field of view, shadowed, too
+    /// faint), or no valid point at all.
+    PointsMissing,
+    /// More than five string-like returns, or a cluster too wide for a string.
+    ExtraPoints,
+    /// Five returns, but not laid out as the jig's front view.
+    NotTheJig,
+    /// Two different jig poses fit the five points about equally well (a sheet too close to
+    /// square to the strings).
+    AmbiguousJigPose,
+    /// The five points do not fit the jig (faces disagree, poor fit, off a string, ...).
+    PointsDoNotFitJig,
+    /// The extraction or gate settings themselves are invalid.
+    InvalidSettings,
 }
 
 /// What subscribers are told as it happens.
@@ -155,6 +245,24 @@ pub enum Event {
         campaign: String,
         pose: String,
         reason: String,
+    },
+    /// A measurement failed the quality gate and the pose is triggered again (before each
+    /// retake; the last failure leads to `skipped` or a pause instead).
+    Retake {
+        campaign: String,
+        pose: String,
+        /// This retake's number, 1 to `retakes`.
+        retake: u32,
+        /// `[campaign] retakes`.
+        retakes: u32,
+        reason: RefusalKind,
+        message: String,
+    },
+    /// A new accuracy prediction of the campaign's plan (at preflight, and once the first
+    /// sample of a placement has located its jig).
+    Prediction {
+        campaign: String,
+        prediction: Prediction,
     },
     Device {
         robot: String,

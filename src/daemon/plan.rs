@@ -47,11 +47,29 @@ pub struct CampaignPlan {
 }
 
 impl CampaignPlan {
-    /// The preflight verdict: a reason to refuse the campaign, unless overridden.
+    /// The preflight verdict: a reason to refuse the campaign, unless overridden. It names
+    /// the jig poses it assumed when they were not all measured on this cell.
     pub fn refusal(&self, settings: &Settings) -> Option<String> {
         let warning = self.file.prediction.warning.clone()?;
-        (!settings.allow_poor_plan)
-            .then(|| format!("{warning} (set estimator.allow_poor_plan = true to measure anyway)"))
+        let assumed: Vec<&str> = self
+            .file
+            .placements
+            .iter()
+            .filter(|p| p.jig_pose_source != JigPoseSource::Measured)
+            .map(|p| p.name.as_str())
+            .collect();
+        let basis = if assumed.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; predicted from assumed jig poses (placements {}: see plan.json's \
+                 jig_pose_source), not measured on this cell",
+                assumed.join(", ")
+            )
+        };
+        (!settings.allow_poor_plan).then(|| {
+            format!("{warning} (set estimator.allow_poor_plan = true to measure anyway{basis})")
+        })
     }
 }
 
@@ -249,6 +267,59 @@ pub fn campaign_request(
         sources.push(source);
     }
     Ok((request, sources))
+}
+
+/// The prediction of a campaign as the daemon knows it: each placement with a sample in
+/// `data` has its jig where that sample located it (`measured`), the others are assumed a
+/// priori (and their generated poses chosen) as in [`plan_campaign`]. `poses_deg` are the
+/// campaign record's poses per placement; listed poses are predicted as they are. With no
+/// sample this is [`plan_campaign`]'s plan. A later placement whose a-priori choice fails is
+/// left out, and the stage says so.
+pub fn predict_campaign(
+    settings: &Settings,
+    campaign: &str,
+    poses_deg: &[Vec<Vec<f64>>],
+    data: &CalibrationData,
+    stage: &str,
+) -> Result<CampaignPlan, PlanSetupError> {
+    let (mut request, mut sources) = campaign_request(settings, campaign, Some(poses_deg), None)?;
+    let measured: Vec<usize> = (0..request.placements.len())
+        .filter(|p| data.samples_of(*p).next().is_some())
+        .collect();
+    if !measured.is_empty() {
+        let start = start_state(data)?;
+        for &p in &measured {
+            if let Some(t) = start.t_base_jig_start.get(p) {
+                request.placements[p].t_base_jig = *t;
+                sources[p] = JigPoseSource::Measured;
+            }
+        }
+    }
+    match finish(settings, &request, campaign, stage.into(), sources.clone()) {
+        Err(PlanSetupError::Plan(PlanError::Candidates { placement, source }))
+            if !measured.is_empty()
+                && request
+                    .placements
+                    .iter()
+                    .enumerate()
+                    .any(|(i, p)| p.name == placement && !measured.contains(&i)) =>
+        {
+            let keep = |i: &usize| measured.contains(i);
+            let mut only = request.clone();
+            only.placements = (0..request.placements.len())
+                .filter(keep)
+                .map(|i| request.placements[i].clone())
+                .collect();
+            let kept = (0..sources.len())
+                .filter(keep)
+                .map(|i| sources[i])
+                .collect();
+            let stage =
+                format!("{stage} (later placements left out: placement {placement}: {source})");
+            finish(settings, &only, campaign, stage, kept)
+        }
+        planned => planned,
+    }
 }
 
 /// Chooses the remaining poses of placement `current` once its first sample is in `data`.

@@ -1,4 +1,5 @@
 //! The one integration-test binary; each module covers one area.
+mod campaign_events;
 mod config_reference;
 mod daemon_e2e;
 mod daemon_harness;

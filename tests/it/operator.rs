@@ -210,6 +210,7 @@ impl EngineSide {
                         samples: 0,
                         planned: PLACEMENTS * SAMPLES_PER_PLACEMENT,
                         reason: None,
+                        prediction: None,
                     })
                 });
                 self.run_placement();
@@ -1343,6 +1344,7 @@ async fn ctl_watch_shows_progress_until_the_stream_ends() {
                 samples: 5,
                 planned: 21,
                 reason: None,
+                prediction: None,
             })
         });
         engine.emit(Event::Skipped {

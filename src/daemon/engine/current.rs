@@ -2,11 +2,12 @@
 //! that only read it: which pose is next, whether a placement still needs its plan, where a
 //! resume goes.
 
-use crate::daemon::api::{CampaignStatus, Phase};
+use crate::daemon::api::{CampaignStatus, Phase, Prediction};
 use crate::daemon::config::{PoseSource, Settings};
 use crate::daemon::store::CampaignRecord;
 use crate::format::dataset::Dataset;
 use crate::solve::SamplePose;
+use std::collections::BTreeSet;
 
 pub struct Current {
     pub record: CampaignRecord,
@@ -14,6 +15,11 @@ pub struct Current {
     /// The jig pose the quality gate found for each sample of `dataset` (same order); `None`
     /// for samples read back from disk, whose poses the solve computes again.
     pub poses: Vec<Option<SamplePose>>,
+    /// The latest accuracy prediction of the plan (none before the preflight, nor after a
+    /// restart until the next one).
+    pub prediction: Option<Prediction>,
+    /// Placements whose measured jig pose has been predicted from (listed poses only).
+    pub predicted: BTreeSet<usize>,
 }
 
 impl Current {
@@ -23,6 +29,8 @@ impl Current {
             record,
             dataset,
             poses,
+            prediction: None,
+            predicted: BTreeSet::new(),
         }
     }
 
@@ -53,6 +61,21 @@ impl Current {
             && self.dataset.data.samples_of(p).next().is_some()
     }
 
+    /// Whether the current placement lists its poses, has its first sample (which located the
+    /// jig) and has not been predicted from yet (`predict`).
+    pub fn needs_prediction(&self, settings: &Settings) -> bool {
+        let p = self.record.placement;
+        let listed = matches!(
+            settings
+                .campaigns
+                .get(&self.record.name)
+                .and_then(|c| c.get(p))
+                .map(|s| &s.poses),
+            Some(PoseSource::Explicit(_))
+        );
+        listed && !self.predicted.contains(&p) && self.dataset.data.samples_of(p).next().is_some()
+    }
+
     /// The next pose of the current placement not yet measured or skipped.
     pub fn next_pose(&self) -> Option<usize> {
         let p = self.record.placement;
@@ -80,22 +103,35 @@ impl Current {
         self.poses.push(Some(pose));
     }
 
+    /// The placement the status names: the one being measured, or, while the campaign waits
+    /// for the jig, the one the jig must be moved to (`continue` measures it).
+    pub fn shown_placement(&self) -> usize {
+        let r = &self.record;
+        if r.phase == Phase::WaitingForJig && r.placement + 1 < r.plan.len() {
+            r.placement + 1
+        } else {
+            r.placement
+        }
+    }
+
     pub fn status(&self) -> CampaignStatus {
         let r = &self.record;
+        let shown = self.shown_placement();
         CampaignStatus {
             id: r.id.clone(),
             name: r.name.clone(),
             phase: r.phase,
-            placement: r.placement,
+            placement: shown,
             placement_name: r
                 .plan
-                .get(r.placement)
+                .get(shown)
                 .map(|p| p.name.clone())
                 .unwrap_or_default(),
             placements: r.plan.len(),
             samples: self.dataset.data.samples.len(),
             planned: r.planned(),
             reason: r.reason.clone(),
+            prediction: self.prediction.clone().map(Box::new),
         }
     }
 }

@@ -4,6 +4,7 @@
 use super::persist::PersistError;
 use crate::core::five_point::FivePointError;
 use crate::core::profile::ExtractionError;
+use crate::daemon::api::RefusalKind;
 use crate::devices::robot::RobotError;
 use crate::devices::sensor::SensorError;
 use std::fmt;
@@ -58,6 +59,38 @@ pub enum GateRefusal {
     Extraction { frame: u64, source: ExtractionError },
     #[error("{0}")]
     FivePoint(#[from] FivePointError),
+}
+
+impl GateRefusal {
+    /// The refusal as the `retake` event's `reason` code.
+    pub fn kind(&self) -> RefusalKind {
+        use ExtractionError as X;
+        use FivePointError as F;
+        match self {
+            GateRefusal::Extraction { source, .. } => match source {
+                X::NoValidPoints { .. } | X::TooFewStrings { .. } => RefusalKind::PointsMissing,
+                X::TooManyStrings { .. } | X::ClusterTooWide { .. } => RefusalKind::ExtraPoints,
+                X::DepthOrderImplausible { .. }
+                | X::SpacingImplausible { .. }
+                | X::NotCollinear { .. } => RefusalKind::NotTheJig,
+                X::BadSettings(_) => RefusalKind::InvalidSettings,
+            },
+            GateRefusal::FivePoint(e) => match e {
+                F::Ambiguous { .. } | F::AmbiguousFit { .. } => RefusalKind::AmbiguousJigPose,
+                F::BadTolerance { .. } | F::BadJig { .. } => RefusalKind::InvalidSettings,
+                F::NotFinite { .. }
+                | F::OutOfRange { .. }
+                | F::Degenerate { .. }
+                | F::Collinear
+                | F::TooShort { .. }
+                | F::OffString { .. }
+                | F::Inconsistent { .. }
+                | F::PoorFit { .. }
+                | F::ParallelString { .. }
+                | F::NotConverged { .. } => RefusalKind::PointsDoNotFitJig,
+            },
+        }
+    }
 }
 
 /// Why a unit of work paused the campaign.

@@ -18,7 +18,9 @@ use crate::daemon::config::Settings;
 use crate::daemon::store::SkippedPose;
 use crate::devices::robot::{MoveTarget, RobotController, RobotError};
 use crate::devices::sensor::{LineSensor, Measurement};
+use crate::format::dataset::SampleExtras;
 use crate::solve::SamplePose;
+use tokio::sync::broadcast;
 
 /// Whether the robot may still be moving after a failed move: the MOVE may have arrived and
 /// the link went quiet. (A refused or limit-checked move never started; a settle deadline or
@@ -60,24 +62,43 @@ pub async fn move_to_pose<R: RobotController, S>(
     health.robot(devices.robot.read_joints().await)
 }
 
-/// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
-/// pauses); the inner one a measurement that fails the extraction (it is retaken).
+/// One trigger: the five points it gave (or why it failed the extraction), and where it
+/// came from.
+pub struct Reading {
+    pub points: Result<FivePoints, GateRefusal>,
+    /// The sensor's frame counter.
+    pub sensor_frame: u64,
+    /// When the host received the profile, Unix time in seconds (the sensor's own clock has
+    /// an arbitrary epoch, `protocol/sensor.md`).
+    pub timestamp_unix_s: Option<f64>,
+}
+
+/// One trigger, extracted to five points. The `Err` is a device failure (the campaign
+/// pauses); a measurement that fails the extraction is in [`Reading::points`] (it is retaken).
 pub async fn read_five_points<R, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
-) -> Result<Result<FivePoints, GateRefusal>, Fault> {
+) -> Result<Reading, Fault> {
     let reading = health.sensor(devices.sensor.trigger().await)?;
+    let timestamp_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()
+        .map(|d| d.as_secs_f64());
     let extraction = match &reading {
         Measurement::Profile(p) => extract_five_points(p, &settings.jig, &settings.extraction),
         Measurement::FivePoints(r) => label_reported_points(r, &settings.jig, &settings.extraction),
     };
-    Ok(extraction
-        .map(|e| e.points)
-        .map_err(|source| GateRefusal::Extraction {
-            frame: reading.frame_counter(),
-            source,
-        }))
+    Ok(Reading {
+        points: extraction
+            .map(|e| e.points)
+            .map_err(|source| GateRefusal::Extraction {
+                frame: reading.frame_counter(),
+                source,
+            }),
+        sensor_frame: reading.frame_counter(),
+        timestamp_unix_s,
+    })
 }
 
 /// The quality gate: a jig pose from the five points whose two `h1` agree; the points come
@@ -100,14 +121,15 @@ pub fn gate(
     Ok((SamplePose::from(&est), labelled))
 }
 
-/// Measures pose `k` of the current placement: retakes up to the configured count, then skips
-/// or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
+/// Measures pose `k` of the current placement: retakes up to the configured count (each one
+/// announced with an `Event::Retake` and logged), then skips or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
 /// been read and allows motion.
 pub async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
     persist: &Persist,
+    events: &broadcast::Sender<Event>,
     cur: &mut Current,
     k: usize,
 ) -> Result<Next, StepError> {
@@ -125,11 +147,12 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
         .await
         .map_err(at)?;
     let mut last_reason = String::new();
-    for _attempt in 0..=settings.campaign.retakes {
-        let points = read_five_points(devices, health, settings)
+    let retakes = settings.campaign.retakes;
+    for attempt in 0..=retakes {
+        let reading = read_five_points(devices, health, settings)
             .await
             .map_err(at)?;
-        match gate(settings, &points) {
+        match gate(settings, &reading.points) {
             Ok((pose, labelled)) => {
                 let sample = Sample {
                     id: id.clone(),
@@ -139,6 +162,14 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                 };
                 let mut next = cur.dataset.clone();
                 next.data.samples.push(sample);
+                // The extras run alongside the samples, index for index.
+                let before = next.data.samples.len() - 1;
+                next.extras.samples.resize(before, SampleExtras::default());
+                next.extras.samples.push(SampleExtras {
+                    timestamp: reading.timestamp_unix_s,
+                    sensor_frame: Some(reading.sensor_frame),
+                    ..SampleExtras::default()
+                });
                 let json = next.to_json_string().map_err(|e| StepError::Encode {
                     id: id.clone(),
                     message: e.to_string(),
@@ -157,7 +188,12 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                     planned: cur.record.planned(),
                 }));
             }
-            Err(reason) => last_reason = reason.to_string(),
+            Err(reason) => {
+                last_reason = reason.to_string();
+                if attempt < retakes {
+                    announce_retake(events, cur, &id, attempt + 1, retakes, &reason);
+                }
+            }
         }
     }
     if let Some(pause) = gate_failure(cur, k, &last_reason) {
@@ -181,6 +217,32 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
         pose: id,
         reason: last_reason,
     }))
+}
+
+/// Says, as an event and a log line, that pose `id` is triggered again and why.
+fn announce_retake(
+    events: &broadcast::Sender<Event>,
+    cur: &Current,
+    id: &str,
+    retake: u32,
+    retakes: u32,
+    reason: &GateRefusal,
+) {
+    let kind = reason.kind();
+    tracing::info!(
+        campaign = %cur.record.id,
+        pose = id,
+        "retake {retake} of {retakes} at pose {id} ({kind:?}): {reason}"
+    );
+    // No subscriber is not an error: the event is for whoever listens.
+    let _ = events.send(Event::Retake {
+        campaign: cur.record.id.clone(),
+        pose: id.to_string(),
+        retake,
+        retakes,
+        reason: kind,
+        message: reason.to_string(),
+    });
 }
 
 /// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern

@@ -25,6 +25,7 @@ pub mod error;
 pub mod health;
 mod measure;
 pub mod persist;
+mod predict;
 mod preflight;
 #[cfg(test)]
 mod tests;
@@ -34,7 +35,7 @@ use self::current::Current;
 use self::error::StepError;
 use self::health::Health;
 use self::persist::Persist;
-use super::api::{Command, EngineError, Event, Phase, Reply, Status};
+use super::api::{Command, EngineError, Event, Phase, Prediction, Reply, Status};
 use super::config::Settings;
 use super::handle::{EngineInbox, Request};
 use super::store::{CampaignRecord, ResultFile, Store, StoreError};
@@ -173,14 +174,21 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     fn with_plan_placements(&self, read: Dataset, record: &CampaignRecord) -> Dataset {
         let mut full = self.empty_dataset(record);
         let names = read.data.placements;
-        for mut sample in read.data.samples {
+        let extras = read.extras.samples;
+        for (i, mut sample) in read.data.samples.into_iter().enumerate() {
             let name = names.get(sample.placement);
             if let Some(p) = name.and_then(|n| full.data.placements.iter().position(|q| q == n)) {
                 sample.placement = p;
                 full.data.samples.push(sample);
+                // The extras stay paired with their sample.
+                full.extras
+                    .samples
+                    .push(extras.get(i).cloned().unwrap_or_default());
             }
         }
-        full.extras = read.extras;
+        if read.extras.noise.is_some() {
+            full.extras.noise = read.extras.noise;
+        }
         full
     }
 
@@ -322,6 +330,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 active_calibration: self.active_calibration.clone(),
             },
         };
+        let prediction_before = cur.prediction.clone();
         let settings = self.settings.clone();
         let health = &mut self.health;
         let persist = &self.persist;
@@ -334,6 +343,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let step = preflight::plan_placement(settings.clone(), persist, cur);
                 race(step, &mut inbox.commands, &passive).await
             }
+            Phase::Measuring if cur.needs_prediction(&settings) => {
+                let step = predict::predict_from_measured(settings.clone(), persist, cur);
+                race(step, &mut inbox.commands, &passive).await
+            }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
                     let step = measure::measure_pose(
@@ -341,6 +354,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         health,
                         &settings,
                         persist,
+                        &inbox.events,
                         cur,
                         k,
                     );
@@ -375,6 +389,25 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Closed => {}
         }
         self.publish(inbox);
+        self.announce_new_prediction(prediction_before, inbox);
+    }
+
+    /// Sends an `Event::Prediction` when the unit of work made a new prediction (after the
+    /// status that shows it was published).
+    fn announce_new_prediction(&self, before: Option<Prediction>, inbox: &EngineInbox) {
+        let Some(cur) = self.current.as_ref() else {
+            return;
+        };
+        if let Some(prediction) = cur
+            .prediction
+            .as_ref()
+            .filter(|p| Some(*p) != before.as_ref())
+        {
+            let _ = inbox.events.send(Event::Prediction {
+                campaign: cur.record.id.clone(),
+                prediction: prediction.clone(),
+            });
+        }
     }
 
     /// Applies the result of a unit of work.

@@ -9,7 +9,7 @@ use super::error::StepError;
 use super::health::Health;
 use super::persist::Persist;
 use super::{Devices, Next};
-use crate::daemon::api::Phase;
+use crate::daemon::api::{Phase, Prediction};
 use crate::daemon::config::Settings;
 use crate::devices::robot::{MoveTarget, RobotController};
 use crate::devices::sensor::LineSensor;
@@ -78,7 +78,7 @@ pub async fn preflight<R: RobotController, S: LineSensor>(
 async fn preflight_plan(
     settings: Arc<Settings>,
     persist: &Persist,
-    cur: &Current,
+    cur: &mut Current,
 ) -> Result<Option<String>, StepError> {
     let name = cur.record.name.clone();
     let poses: Vec<Vec<Vec<f64>>> = cur
@@ -88,8 +88,10 @@ async fn preflight_plan(
         .map(|p| p.poses_deg.clone())
         .collect();
     let s = settings.clone();
+    // Placements measured before a pause or restart are predicted where they were measured.
+    let data = cur.dataset.data.clone();
     let job = tokio::task::spawn_blocking(move || {
-        crate::daemon::plan::plan_campaign(&s, &name, Some(&poses), None, "preflight")
+        crate::daemon::plan::predict_campaign(&s, &name, &poses, &data, "preflight")
     });
     let strict = settings.target_sensor_std_mm.is_some() && !settings.allow_poor_plan;
     match job.await {
@@ -99,6 +101,7 @@ async fn preflight_plan(
                 .write(move |s| s.save_plan(&id, &file))
                 .await
                 .map_err(StepError::persist("save the plan"))?;
+            cur.prediction = Some(Prediction::of_plan(&planned.file));
             Ok(planned.refusal(&settings))
         }
         // Without a target the a-priori plan is information only: the jig poses it assumes
@@ -148,6 +151,7 @@ pub async fn plan_placement(
         .write(move |s| s.save_plan(&id, &file))
         .await
         .map_err(StepError::persist("save the plan"))?;
+    cur.prediction = Some(Prediction::of_plan(&planned.file));
     if let Some(reason) = planned.refusal(&settings) {
         return Ok(Next::Phase(
             Phase::Failed,

@@ -161,8 +161,9 @@ async fn verify_job<R: RobotController, S: LineSensor>(
     for q in poses {
         health.robot_ready(devices.robot.state().await)?;
         let joints = move_to_pose(devices, health, settings, q).await?;
-        let points = read_five_points(devices, health, settings).await?;
-        let (pose, _) = gate(settings, &points).map_err(|e| VerifyError::Refused(e.to_string()))?;
+        let reading = read_five_points(devices, health, settings).await?;
+        let (pose, _) =
+            gate(settings, &reading.points).map_err(|e| VerifyError::Refused(e.to_string()))?;
         let radians: Vec<f64> = joints.iter().map(|v| v.to_radians()).collect();
         let t_base_flange = settings
             .robot_nominal

@@ -575,6 +575,7 @@ mod tests {
                 samples: 2,
                 planned: 21,
                 reason: None,
+                prediction: None,
             }),
             active_calibration: None,
         };
