@@ -21,6 +21,7 @@ fn campaign(phase: Phase, samples: usize) -> CampaignStatus {
         samples,
         planned: 21,
         reason: None,
+        prediction: None,
     }
 }
 

@@ -19,7 +19,9 @@ use crate::daemon::config::Settings;
 use crate::daemon::store::SkippedPose;
 use crate::devices::robot::{MoveTarget, RobotController, RobotError};
 use crate::devices::sensor::{LineSensor, Measurement};
+use crate::format::dataset::SampleExtras;
 use crate::solve::SamplePose;
+use tokio::sync::broadcast;
 
 /// Moves to `q_deg`, waits until settled, reads the joints. If the move failed in a way that
 /// leaves the robot possibly moving with nobody watching, a STOP is attempted and retried
@@ -83,15 +85,34 @@ async fn stopped<R: RobotController, S>(
     }
 }
 
-/// One trigger, extracted to five points. The outer `Err` is a device failure (the campaign
-/// pauses); the inner one a measurement that fails the extraction (it is retaken).
+/// One trigger: the five points it gave (or why it failed the extraction), and where it
+/// came from.
+pub struct Reading {
+    pub points: Result<FivePoints, GateRefusal>,
+    /// The sensor's frame counter.
+    pub sensor_frame: u64,
+    /// When the host received the profile, Unix time in seconds (the sensor's own clock has
+    /// an arbitrary epoch, `protocol/sensor.md`).
+    pub timestamp_unix_s: Option<f64>,
+}
+
+/// One trigger, extracted to five points. The `Err` is a device failure (the campaign
+/// pauses); a measurement that fails the extraction is in [`Reading::points`] (it is retaken).
 pub async fn read_five_points<R, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
-) -> Result<Result<FivePoints, GateRefusal>, Fault> {
+) -> Result<Reading, Fault> {
     let reading = health.sensor(devices.sensor.trigger().await)?;
-    Ok(extract(settings, &reading))
+    let timestamp_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()
+        .map(|d| d.as_secs_f64());
+    Ok(Reading {
+        points: extract(settings, &reading),
+        sensor_frame: reading.frame_counter(),
+        timestamp_unix_s,
+    })
 }
 
 /// The five points of one reading, as the campaign finds them.
@@ -128,14 +149,15 @@ pub fn gate(
     Ok((SamplePose::from(&est), labelled))
 }
 
-/// Measures pose `k` of the current placement: retakes up to the configured count, then skips
-/// or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
+/// Measures pose `k` of the current placement: retakes up to the configured count (each one
+/// announced with an `Event::Retake` and logged), then skips or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
 /// been read and allows motion.
 pub async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
     persist: &Persist,
+    events: &broadcast::Sender<Event>,
     cur: &mut Current,
     own: &mut Option<Outstanding>,
     k: usize,
@@ -154,11 +176,12 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
         .await
         .map_err(at)?;
     let mut last_reason = String::new();
-    for _attempt in 0..=settings.campaign.retakes {
-        let points = read_five_points(devices, health, settings)
+    let retakes = settings.campaign.retakes;
+    for attempt in 0..=retakes {
+        let reading = read_five_points(devices, health, settings)
             .await
             .map_err(at)?;
-        match gate(settings, &points) {
+        match gate(settings, &reading.points) {
             Ok((pose, labelled)) => {
                 let sample = Sample {
                     id: id.clone(),
@@ -168,6 +191,14 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                 };
                 let mut next = cur.dataset.clone();
                 next.data.samples.push(sample);
+                // The extras run alongside the samples, index for index.
+                let before = next.data.samples.len() - 1;
+                next.extras.samples.resize(before, SampleExtras::default());
+                next.extras.samples.push(SampleExtras {
+                    timestamp: reading.timestamp_unix_s,
+                    sensor_frame: Some(reading.sensor_frame),
+                    ..SampleExtras::default()
+                });
                 let json = next.to_json_string().map_err(|e| StepError::Encode {
                     id: id.clone(),
                     message: e.to_string(),
@@ -186,7 +217,12 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                     planned: cur.record.planned(),
                 }));
             }
-            Err(reason) => last_reason = reason.to_string(),
+            Err(reason) => {
+                last_reason = reason.to_string();
+                if attempt < retakes {
+                    announce_retake(events, cur, &id, attempt + 1, retakes, &reason);
+                }
+            }
         }
     }
     if let Some(pause) = gate_failure(cur, k, &last_reason) {
@@ -210,6 +246,32 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
         pose: id,
         reason: last_reason,
     }))
+}
+
+/// Says, as an event and a log line, that pose `id` is triggered again and why.
+fn announce_retake(
+    events: &broadcast::Sender<Event>,
+    cur: &Current,
+    id: &str,
+    retake: u32,
+    retakes: u32,
+    reason: &GateRefusal,
+) {
+    let kind = reason.kind();
+    tracing::info!(
+        campaign = %cur.record.id,
+        pose = id,
+        "retake {retake} of {retakes} at pose {id} ({kind:?}): {reason}"
+    );
+    // No subscriber is not an error: the event is for whoever listens.
+    let _ = events.send(Event::Retake {
+        campaign: cur.record.id.clone(),
+        pose: id.to_string(),
+        retake,
+        retakes,
+        reason: kind,
+        message: reason.to_string(),
+    });
 }
 
 /// Pose `k` failed the quality gate on every retake. One bad view is skipped, but a pattern
