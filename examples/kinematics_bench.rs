@@ -51,13 +51,36 @@ fn taught(name: &str, q: [f64; 6]) -> PlacementConfig {
     }
 }
 
-fn realistic_cell(seed: u64) -> SimCell {
+/// Which error sources a bench cell has (all of them for the bench's figures; the
+/// `--decompose` check switches them on one at a time).
+#[derive(Debug, Clone, Copy)]
+struct Sources {
+    robot_errors: bool,
+    jig_errors: bool,
+    noise: bool,
+}
+
+const ALL_SOURCES: Sources = Sources {
+    robot_errors: true,
+    jig_errors: true,
+    noise: true,
+};
+
+fn cell_with(seed: u64, sources: Sources) -> SimCell {
     let mut rng = StdRng::seed_from_u64(seed ^ 0xd11e);
     let mut config = SimConfig {
         seed,
-        jig_manufacturing_sigma_mm: JIG_SIGMA_MM,
+        jig_manufacturing_sigma_mm: if sources.jig_errors {
+            JIG_SIGMA_MM
+        } else {
+            0.0
+        },
         ..SimConfig::default()
     };
+    if !sources.noise {
+        config.sensor_sigma_mm = 0.0;
+        config.joint_sigma_deg = 0.0;
+    }
     let mut u = |max: f64| rng.random_range(-max..=max);
     config.robot_errors = (0..6)
         .map(|_| DhJointDeg {
@@ -67,6 +90,16 @@ fn realistic_cell(seed: u64) -> SimCell {
             alpha: u(MAX_ANGLE_ERROR_DEG),
         })
         .collect();
+    if !sources.robot_errors {
+        for e in &mut config.robot_errors {
+            *e = DhJointDeg {
+                theta_offset: 0.0,
+                d: 0.0,
+                a: 0.0,
+                alpha: 0.0,
+            };
+        }
+    }
     config.placements = vec![
         taught("C1", [-45.0, 5.0, -5.0, 0.0, -60.0, 0.0]),
         taught("C2", [-15.0, 20.0, 5.0, 10.0, -70.0, 30.0]),
@@ -129,7 +162,11 @@ fn viewpoints(
 
 impl Bench {
     fn new(seed: u64) -> Bench {
-        let cell = realistic_cell(seed);
+        Bench::with(seed, ALL_SOURCES)
+    }
+
+    fn with(seed: u64, sources: Sources) -> Bench {
+        let cell = cell_with(seed, sources);
         let limits = (vec![-170f64.to_radians(); 6], vec![170f64.to_radians(); 6]);
         let candidates = (0..CALIBRATION)
             .map(|p| viewpoints(&cell, p, 60, seed * 100 + p as u64, &limits))
@@ -320,7 +357,189 @@ fn three_ways(b: &Bench, data: &CalibrationData, jig: bool) -> (f64, f64, f64, S
     (scp, map, chosen, name)
 }
 
+/// The planned whole-arm campaign of a bench cell: 6 placements x 15 poses (the taught pose
+/// and 14 chosen viewpoints each), designed on the nominal model, and its prediction.
+struct Planned {
+    model: PointErrorModel,
+    spec: ModelSpec,
+    fixed: Vec<Vec<Vec<f64>>>,
+    poses: Vec<Vec<Vec<f64>>>,
+    predicted: f64,
+    design: scpcal::core::plan::whole_arm::WholeArmDesign,
+}
+
+fn plan_campaign(b: &Bench) -> Planned {
+    let state = b.nominal_state(CALIBRATION);
+    let names: Vec<String> = b.cell.truth.placements[..CALIBRATION]
+        .iter()
+        .map(|p| p.name.clone())
+        .collect();
+    let model = PointErrorModel::new(
+        &state,
+        &names,
+        ml::NoiseModel::default(),
+        &priors(),
+        &b.workspace(),
+    )
+    .expect("prediction model");
+    let spec = full_model(&model, true);
+    let fixed: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
+        .map(|p| vec![b.cell.truth.placements[p].taught_joints_rad.clone()])
+        .collect();
+    let d = design(&model, &spec, &fixed, &b.candidates, 15).expect("design");
+    let poses: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
+        .map(|p| {
+            let mut v = fixed[p].clone();
+            v.extend(d.chosen[p].iter().map(|&i| b.candidates[p][i].clone()));
+            v
+        })
+        .collect();
+    let predicted = d
+        .curve
+        .iter()
+        .find(|c| c.placements == CALIBRATION && c.poses_per_placement == 15)
+        .map(|c| c.predicted_mm)
+        .unwrap_or(f64::NAN);
+    Planned {
+        model,
+        spec,
+        fixed,
+        poses,
+        predicted,
+        design: d,
+    }
+}
+
+fn configs_of(poses: &[Vec<Vec<f64>>]) -> Vec<(usize, Vec<f64>)> {
+    poses
+        .iter()
+        .enumerate()
+        .flat_map(|(p, qs)| qs.iter().map(move |q| (p, q.clone())))
+        .collect()
+}
+
+/// `--decompose`: the prediction of the planned 6 x 15 split by error source (noise, the
+/// robot's DH errors, the jig's hole errors), each against the bench with only that source
+/// switched on (noise: the mean square over `repeats` noise draws), and for the robot's errors
+/// alone the linear prediction of the realised error from the true DH offsets.
+fn decompose(seed: u64, repeats: u64) {
+    use nalgebra::{DMatrix, DVector};
+    use scpcal::core::identify::ml::Unknown;
+    let only = |robot_errors, jig_errors, noise| Sources {
+        robot_errors,
+        jig_errors,
+        noise,
+    };
+    println!("== cell {seed}: the planned 6x15 prediction by source (MAP all DH + jig) ==");
+    for (label, sources) in [
+        ("all sources", ALL_SOURCES),
+        ("noise only", only(false, false, true)),
+        ("DH errors only", only(true, false, false)),
+        ("jig errors only", only(false, true, false)),
+    ] {
+        let b = Bench::with(seed, sources);
+        let plan = plan_campaign(&b);
+        let model = &plan.model;
+        let a = model
+            .information(&configs_of(&plan.poses))
+            .expect("information");
+        let n = model.unknowns.len();
+        let prior_inv = |keep: &dyn Fn(&Unknown) -> bool| {
+            DMatrix::from_diagonal(&DVector::from_iterator(
+                n,
+                (0..n).map(|i| match model.prior_std[i] {
+                    Some(s) if keep(&model.unknowns[i]) => 1.0 / (s * s),
+                    _ => 0.0,
+                }),
+            ))
+        };
+        let flat = DMatrix::from_diagonal(&DVector::from_iterator(
+            n,
+            (0..n).map(|i| {
+                if model.prior_std[i].is_none() {
+                    1e-8
+                } else {
+                    0.0
+                }
+            }),
+        ));
+        let kin_inv = prior_inv(&|u| matches!(u, Unknown::Param(ParamId::Kin(_))));
+        let jig_inv = prior_inv(&|u| matches!(u, Unknown::JigHole(_)));
+        let info = &a + &kin_inv + &jig_inv + &flat;
+        let cov = info.clone().try_inverse().expect("information inverts");
+        let part = |w: &DMatrix<f64>| (&model.m * &cov * w * &cov).trace().max(0.0).sqrt();
+        let (p_noise, p_kin, p_jig) = (part(&a), part(&kin_inv), part(&jig_inv));
+        let total = (p_noise.powi(2) + p_kin.powi(2) + p_jig.powi(2)).sqrt();
+        let (dof, spread) = scatter_of_one_draw(model, &cov, &(&kin_inv + &jig_inv), &a);
+        let runs = if sources.noise { repeats } else { 1 };
+        let mut sq = 0.0;
+        for r in 0..runs {
+            let data = b.dataset(&plan.poses, seed * 17 + r);
+            let m = b.solved_mm(&data, &map_all(&b.cell.robot_nominal, true));
+            sq += m * m;
+        }
+        let measured = (sq / runs as f64).sqrt();
+        println!(
+            "{label:<16} ({runs} draws) the squared error of one draw has {dof:.1} effective degrees of freedom: one draw's RMS scatters by ±{:.0} % (1σ of the mean square)",
+            100.0 * spread
+        );
+        print!(
+            "{label:<16} measured {measured:.4} mm | predicted total {total:.4} (design {:.4}) = noise {p_noise:.4} + DH {p_kin:.4} + jig {p_jig:.4} (RSS)",
+            plan.predicted
+        );
+        if sources.robot_errors && !sources.jig_errors && !sources.noise {
+            // Linear MAP: the estimate's error is -I⁻¹ Σ⁻¹ δ for true offsets δ.
+            let delta = DVector::from_iterator(
+                n,
+                model.unknowns.iter().map(|u| match u {
+                    Unknown::Param(ParamId::Kin(k)) => {
+                        b.cell.truth.robot.param(*k) - b.cell.robot_nominal.param(*k)
+                    }
+                    _ => 0.0,
+                }),
+            );
+            let e = -(&cov * (&kin_inv * &delta));
+            let realised = (e.transpose() * &model.m * &e)[(0, 0)].max(0.0).sqrt();
+            print!(" | linear prediction of this draw {realised:.4}");
+        }
+        println!();
+    }
+}
+
+/// How much one calibration's realised squared point error scatters about its expectation:
+/// the error `e ~ N(0, C)` with `C = I⁻¹ (A + Σ_prior⁻¹) I⁻¹` (noise and prior parts) has
+/// `E[eᵀMe] = tr(MC)` and `Var[eᵀMe] = 2 tr((MC)²)`, i.e. `tr(MC)² / tr((MC)²)` effective
+/// degrees of freedom. Returns them and the relative std of the mean square.
+fn scatter_of_one_draw(
+    model: &PointErrorModel,
+    cov: &nalgebra::DMatrix<f64>,
+    prior_inv: &nalgebra::DMatrix<f64>,
+    a: &nalgebra::DMatrix<f64>,
+) -> (f64, f64) {
+    let c = cov * (a + prior_inv) * cov;
+    let mc = &model.m * c;
+    let t1 = mc.trace();
+    let t2 = (&mc * &mc).trace();
+    let dof = t1 * t1 / t2;
+    (dof, (2.0 / dof).sqrt())
+}
+
 fn main() {
+    let repeats: u64 = std::env::args()
+        .skip_while(|a| a != "--repeats")
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4);
+    if let Some(cells) = std::env::args()
+        .skip_while(|a| a != "--decompose")
+        .nth(1)
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        for seed in 1..=cells {
+            decompose(seed, repeats);
+        }
+        return;
+    }
     let cells: u64 = std::env::args()
         .skip_while(|a| a != "--cells")
         .nth(1)
@@ -363,42 +582,15 @@ fn main() {
         }
 
         // Planned whole-arm campaign, 6 x 15, jig estimated.
-        let state = b.nominal_state(CALIBRATION);
-        let names: Vec<String> = b.cell.truth.placements[..CALIBRATION]
-            .iter()
-            .map(|p| p.name.clone())
-            .collect();
-        let model = PointErrorModel::new(
-            &state,
-            &names,
-            ml::NoiseModel::default(),
-            &priors(),
-            &b.workspace(),
-        )
-        .expect("prediction model");
-        let spec = full_model(&model, true);
-        let fixed: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
-            .map(|p| vec![b.cell.truth.placements[p].taught_joints_rad.clone()])
-            .collect();
-        let d = design(&model, &spec, &fixed, &b.candidates, 15).expect("design");
-        let planned: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
-            .map(|p| {
-                let mut v = fixed[p].clone();
-                v.extend(d.chosen[p].iter().map(|&i| b.candidates[p][i].clone()));
-                v
-            })
-            .collect();
-        let predicted = d
-            .curve
-            .iter()
-            .find(|c| c.placements == CALIBRATION && c.poses_per_placement == 15)
-            .map(|c| c.predicted_mm)
-            .unwrap_or(f64::NAN);
-        let configs: Vec<(usize, Vec<f64>)> = planned
-            .iter()
-            .enumerate()
-            .flat_map(|(p, qs)| qs.iter().map(move |q| (p, q.clone())))
-            .collect();
+        let Planned {
+            model,
+            spec,
+            fixed,
+            poses: planned,
+            predicted,
+            design: d,
+        } = plan_campaign(&b);
+        let configs = configs_of(&planned);
         let a = model.information(&configs).expect("information");
         let used = vec![true; CALIBRATION];
         let scp_spec = ModelSpec {

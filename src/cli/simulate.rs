@@ -85,6 +85,7 @@ pub fn run(args: &SimulateArgs, out: &mut dyn Write) -> Result<(), SimulateError
                 sensor_sigma_mm: config.sensor_sigma_mm,
                 joint_sigma_deg: config.joint_sigma_deg,
             }),
+            priors: None,
             samples: Vec::new(),
         },
     };

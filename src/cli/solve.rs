@@ -1,12 +1,15 @@
-//! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--json] [--report FILE.svg]`:
+//! `scpcal solve DATASET [--method ml|seed] [--params x,y,z,...] [--kinematics listed|none|select]
+//! [--priors] [--prior-angle-deg D] [--prior-length-mm L] [--prior-jig-mm H] [--prior-param NAME=STD]
+//! [--json] [--report FILE.svg]`:
 //! the command's edge around [`crate::solve`]: arguments, reading the file, printing the
 //! report (and drawing it, `solve_svg`), exit codes.
 
 use super::{EXIT_DATA, EXIT_FAILURE, EXIT_USAGE};
 use crate::core::data::CalibrationData;
+use crate::core::identify::prior::PriorOptions;
 use crate::core::identify::ParamId;
 use crate::format::dataset::{Dataset, DatasetError, MAX_DATASET_BYTES};
-use crate::solve::{self as solver, Method, Solution, SolveOptions};
+use crate::solve::{self as solver, KinematicsMode, Method, Solution, SolveOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
@@ -37,6 +40,29 @@ pub struct SolveArgs {
     /// ML only: also estimate the jig's string geometry (the drilled holes' positions).
     #[arg(long)]
     pub estimate_jig: bool,
+    /// Which kinematic parameters: `listed` (those in --params), `none` (SCP only; a
+    /// kinematic name in --params is refused) or `select` (ML only: chosen on held-out
+    /// placements among joint offsets, offsets and lengths, every DH parameter, MAP with
+    /// priors).
+    #[arg(long, value_enum, default_value = "listed")]
+    pub kinematics: KinematicsMode,
+    /// ML only: maximum a posteriori, a prior on every kinematic parameter (the dataset's
+    /// priors when it states them, else 0.05 deg for angles and 0.5 mm for lengths). Implied
+    /// by any --prior-* option.
+    #[arg(long)]
+    pub priors: bool,
+    /// Prior std of every kinematic angle (joint offsets, alpha), degrees.
+    #[arg(long, value_name = "DEG")]
+    pub prior_angle_deg: Option<f64>,
+    /// Prior std of every kinematic length (d, a), mm.
+    #[arg(long, value_name = "MM")]
+    pub prior_length_mm: Option<f64>,
+    /// Prior std of every free jig hole coordinate, mm (with --estimate-jig).
+    #[arg(long, value_name = "MM")]
+    pub prior_jig_mm: Option<f64>,
+    /// Per-parameter prior std in the parameter's unit, comma separated (`theta2=0.01,d1=1`).
+    #[arg(long, value_delimiter = ',', value_name = "NAME=STD")]
+    pub prior_param: Vec<String>,
 }
 
 /// Why a solve failed.
@@ -53,6 +79,8 @@ pub enum SolveError {
     Params(String),
     #[error("--robust: {0}")]
     Robust(String),
+    #[error("prior: {0}")]
+    Priors(String),
     #[error("{path}: {source}")]
     Solve {
         path: PathBuf,
@@ -70,7 +98,7 @@ pub enum SolveError {
 impl SolveError {
     pub fn exit_code(&self) -> u8 {
         match self {
-            SolveError::Params(_) | SolveError::Robust(_) => EXIT_USAGE,
+            SolveError::Params(_) | SolveError::Robust(_) | SolveError::Priors(_) => EXIT_USAGE,
             SolveError::Read { .. } | SolveError::Dataset { .. } | SolveError::Solve { .. } => {
                 EXIT_DATA
             }
@@ -123,6 +151,46 @@ pub fn parse_params(
     Ok(params)
 }
 
+/// The priors of the --prior* options on top of the dataset's (or the class defaults); `None`
+/// when no option asks for a prior (the solve then uses the dataset's, if any).
+pub fn prior_options(
+    args: &SolveArgs,
+    dataset: &Dataset,
+) -> Result<Option<PriorOptions>, SolveError> {
+    let asked = args.priors
+        || args.prior_angle_deg.is_some()
+        || args.prior_length_mm.is_some()
+        || args.prior_jig_mm.is_some()
+        || !args.prior_param.is_empty();
+    if !asked {
+        return Ok(None);
+    }
+    let mut priors = dataset.extras.priors.clone().unwrap_or_default();
+    if let Some(v) = args.prior_angle_deg {
+        priors.angle_std_deg = v;
+    }
+    if let Some(v) = args.prior_length_mm {
+        priors.length_std_mm = v;
+    }
+    if let Some(v) = args.prior_jig_mm {
+        priors.jig_hole_std_mm = Some(v);
+    }
+    for item in &args.prior_param {
+        let (name, value) = item
+            .split_once('=')
+            .ok_or_else(|| SolveError::Priors(format!("`{item}`: expected NAME=STD")))?;
+        let value: f64 = value
+            .trim()
+            .parse()
+            .map_err(|_| SolveError::Priors(format!("`{item}`: STD is not a number")))?;
+        priors.per_param.insert(name.trim().to_string(), value);
+    }
+    priors
+        .validate(&dataset.data.robot_nominal)
+        .map_err(|e| SolveError::Priors(e.to_string()))?;
+    Ok(Some(priors))
+}
+
 /// The solve options of a command line on a dataset.
 pub fn options(args: &SolveArgs, dataset: &Dataset) -> Result<SolveOptions, SolveError> {
     let robust = match &args.robust {
@@ -135,6 +203,8 @@ pub fn options(args: &SolveArgs, dataset: &Dataset) -> Result<SolveOptions, Solv
         robust,
         estimate_jig: args.estimate_jig,
         noise: None,
+        kinematics: args.kinematics,
+        priors: prior_options(args, dataset)?,
         dataset_label: args.dataset.display().to_string(),
     })
 }

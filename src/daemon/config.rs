@@ -8,6 +8,7 @@
 
 use crate::core::fov::SensorFov;
 use crate::core::identify::ml::{NoiseModel, RobustLoss};
+use crate::core::identify::prior::{PriorError, PriorOptions};
 use crate::core::identify::ParamId;
 use crate::core::jig::{Jig, JigError};
 use crate::core::plan::PlanOptions;
@@ -124,7 +125,7 @@ impl Default for NoiseFigures {
 
 /// Which estimator the campaign's identification uses (the same type as `scpcal solve
 /// --method`).
-pub use crate::solve::Method;
+pub use crate::solve::{KinematicsMode, Method};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -141,6 +142,59 @@ pub struct RawEstimator {
     /// Measure anyway when the plan predicts a worse SCP origin std than the target (the
     /// warning stays in the campaign's `plan.json`).
     pub allow_poor_plan: bool,
+    /// Which kinematic parameters: `listed` (those in `params`), `none` (SCP only) or
+    /// `select` (chosen on held-out placements, ML only).
+    pub kinematics: KinematicsMode,
+    /// ML only: maximum a posteriori with `priors` on every identified kinematic parameter
+    /// (always so for `kinematics = "select"`).
+    pub use_priors: bool,
+    /// Prior std per class (angles degrees, lengths mm, optionally jig holes mm) with
+    /// per-parameter overrides.
+    pub priors: PriorOptions,
+}
+
+impl RawEstimator {
+    /// The kinematics mode and the priors the identification uses (`None`: maximum
+    /// likelihood), checked against the parameter list and the robot.
+    fn kinematic_model(
+        &self,
+        params: &[ParamId],
+        robot: &RobotModel,
+    ) -> Result<(KinematicsMode, Option<PriorOptions>), Problem> {
+        let at = |field: &str| FieldPath::at(&[key("estimator"), key(field)]);
+        if self.kinematics == KinematicsMode::None {
+            if let Some(k) = params.iter().find(|p| matches!(p, ParamId::Kin(_))) {
+                return Err((
+                    at("params"),
+                    format!("kinematics = \"none\" but `{k}` is a kinematic parameter"),
+                ));
+            }
+        }
+        let map = self.use_priors || self.kinematics == KinematicsMode::Select;
+        if map && self.method != Method::Ml {
+            let field = if self.use_priors {
+                "use_priors"
+            } else {
+                "kinematics"
+            };
+            return Err((at(field), "applies to method = \"ml\" only".into()));
+        }
+        self.priors.validate(robot).map_err(|e| {
+            let field = match &e {
+                PriorError::NotPositive { name, .. } | PriorError::UnknownParam { name, .. }
+                    if !["angle_std_deg", "length_std_mm", "jig_hole_std_mm"]
+                        .contains(&name.as_str()) =>
+                {
+                    FieldPath::at(&[key("estimator"), key("priors"), key("per_param"), key(name)])
+                }
+                PriorError::NotPositive { name, .. } | PriorError::UnknownParam { name, .. } => {
+                    FieldPath::at(&[key("estimator"), key("priors"), key(name)])
+                }
+            };
+            (field, e.to_string())
+        })?;
+        Ok((self.kinematics, map.then(|| self.priors.clone())))
+    }
 }
 
 impl Default for RawEstimator {
@@ -152,6 +206,9 @@ impl Default for RawEstimator {
             estimate_jig: false,
             target_sensor_std_mm: None,
             allow_poor_plan: false,
+            kinematics: KinematicsMode::Listed,
+            use_priors: false,
+            priors: PriorOptions::default(),
         }
     }
 }
@@ -274,6 +331,10 @@ pub struct Settings {
     pub target_sensor_std_mm: Option<f64>,
     /// Measure anyway when the plan misses the target.
     pub allow_poor_plan: bool,
+    /// Which kinematic parameters the identification estimates.
+    pub kinematics: KinematicsMode,
+    /// The priors of a MAP identification; `None`: maximum likelihood.
+    pub priors: Option<PriorOptions>,
     /// The campaign `start` runs by default, retakes, quality gate.
     pub campaign: CampaignDefaults,
     pub campaigns: BTreeMap<String, Vec<PlacementSettings>>,
@@ -623,6 +684,7 @@ impl Settings {
                 "name at least one parameter".into(),
             ));
         }
+        let (kinematics, priors) = raw.estimator.kinematic_model(&params, &robot_nominal)?;
         let robust = crate::solve::parse_robust(&raw.estimator.robust)
             .map_err(|m| (FieldPath::at(&[key("estimator"), key("robust")]), m))?;
         if raw.estimator.method != Method::Ml {
@@ -696,6 +758,8 @@ impl Settings {
             estimate_jig: raw.estimator.estimate_jig,
             target_sensor_std_mm: raw.estimator.target_sensor_std_mm,
             allow_poor_plan: raw.estimator.allow_poor_plan,
+            kinematics,
+            priors,
             campaign: raw.campaign,
             campaigns,
             plan: raw.plan,

@@ -17,6 +17,8 @@ pub fn options(settings: &Settings, dataset_label: &str) -> SolveOptions {
         robust: settings.robust,
         estimate_jig: settings.estimate_jig,
         noise: Some(settings.noise_model()),
+        kinematics: settings.kinematics,
+        priors: settings.priors.clone(),
         dataset_label: dataset_label.to_string(),
     }
 }

@@ -14,6 +14,7 @@
 //! per-sample extras that the core does not use travel alongside in [`DatasetExtras`].
 
 use crate::core::data::{CalibrationData, Sample};
+use crate::core::identify::prior::{PriorError, PriorOptions};
 use crate::core::jig::{FivePoints, Jig, JigError, JigString, StringId};
 use crate::core::pose::{Pose6, POSE_CONVENTION};
 use crate::core::robot::{DhConvention, DhJoint, DhJointDeg, RobotModel};
@@ -96,6 +97,10 @@ pub struct DatasetFile {
     pub sensor_nominal: Pose6,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseFigures>,
+    /// The priors a MAP identification weights the kinematic parameters (and the jig's holes)
+    /// with, stored so a replay uses the same ones: degrees for angles, mm for lengths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priors: Option<PriorOptions>,
     pub samples: Vec<SampleFile>,
 }
 
@@ -290,6 +295,8 @@ impl Default for Xyz {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct DatasetExtras {
     pub noise: Option<NoiseFigures>,
+    /// The priors of a MAP identification (`priors` in the file).
+    pub priors: Option<PriorOptions>,
     /// One entry per sample of [`Dataset::data`], same order (missing entries mean "none").
     pub samples: Vec<SampleExtras>,
 }
@@ -488,6 +495,7 @@ impl DatasetFile {
             positive("noise.sensor_sigma_mm", n.sensor_sigma_mm)?;
             positive("noise.joint_sigma_deg", n.joint_sigma_deg)?;
         }
+        self.validate_priors()?;
         if self.samples.is_empty() {
             return Err(DatasetError::field(
                 "samples",
@@ -595,6 +603,40 @@ impl DatasetFile {
         Ok(())
     }
 
+    /// The priors' figures are positive and every override names a parameter of the robot.
+    fn validate_priors(&self) -> Result<(), DatasetError> {
+        let Some(p) = &self.priors else {
+            return Ok(());
+        };
+        if self.robot.joints.len() > MAX_JOINTS {
+            // validate_robot has refused it already; no model to check the names against.
+            return Ok(());
+        }
+        let robot = RobotModel {
+            convention: self.robot.convention,
+            joints: self
+                .robot
+                .joints
+                .iter()
+                .map(|j| DhJoint::from(*j))
+                .collect(),
+        };
+        p.validate(&robot).map_err(|e| {
+            let field = match &e {
+                PriorError::NotPositive { name, .. } | PriorError::UnknownParam { name, .. } => {
+                    if ["angle_std_deg", "length_std_mm", "jig_hole_std_mm"]
+                        .contains(&name.as_str())
+                    {
+                        format!("priors.{name}")
+                    } else {
+                        format!("priors.per_param.{}", truncate(name, 40))
+                    }
+                }
+            };
+            DatasetError::field(field, e.to_string())
+        })
+    }
+
     /// Validates the file and converts it to core units.
     pub fn into_dataset(self) -> Result<Dataset, DatasetError> {
         self.validate()?;
@@ -637,6 +679,7 @@ impl DatasetFile {
             },
             extras: DatasetExtras {
                 noise: self.noise,
+                priors: self.priors,
                 samples: extras,
             },
         })
@@ -683,6 +726,7 @@ impl DatasetFile {
             jig: JigFile::from_jig(&data.jig),
             sensor_nominal: Pose6::from_params(&data.t_flange_sensor_nominal),
             noise: d.extras.noise,
+            priors: d.extras.priors.clone(),
             samples,
         }
     }

@@ -1,6 +1,7 @@
 //! The maximum-likelihood path: the fit with its identifiability analysis, uncertainty and
 //! leave-one-placement-out validation, and its report.
 
+use super::kinematics;
 use super::report::{
     BeforeAfter, IdentifiedParameter, Method, ParameterReport, ResultSummary, SolveReport,
     SolverReport,
@@ -28,6 +29,10 @@ fn options(dataset: &Dataset, opts: &SolveOptions) -> MlOptions {
         estimate_jig_geometry: opts.estimate_jig,
         robust: opts.robust,
         noise: opts.noise.or(stated).unwrap_or_default(),
+        priors: opts
+            .priors
+            .clone()
+            .or_else(|| dataset.extras.priors.clone()),
         ..MlOptions::default()
     }
 }
@@ -49,17 +54,18 @@ pub(super) fn solve(
     sel: Selection,
     opts: &SolveOptions,
 ) -> Result<Solution, SolveError> {
-    let ml_opts = options(dataset, opts);
+    let mut ml_opts = options(dataset, opts);
     if sel.fit.samples.is_empty() {
         return Err(SolveError::NoUsableSamples {
             skipped: sel.skipped.len(),
         });
     }
+    let selection = kinematics::resolve(&sel.fit, opts.kinematics, &mut ml_opts)?;
     let sol = ml::solve(&sel.fit, &ml_opts)?;
     let lopo = leave_one_placement_out(&sel.fit, &ml_opts, &sol);
     let evaluation = fig5(&sel, &sol)?;
     let section = MlSection::new(&sol, &ml_opts.noise, &lopo);
-    let report = report(
+    let mut report = report(
         opts.dataset_label.clone(),
         &sel.fit,
         dataset.data.samples.len(),
@@ -68,6 +74,8 @@ pub(super) fn solve(
         evaluation,
         section,
     );
+    report.priors = kinematics::prior_ratios(&sol);
+    report.kinematics_selection = selection;
     Ok(Solution {
         report,
         ml: Some(sol),
@@ -149,6 +157,8 @@ fn report(
         },
         evaluation,
         residuals,
+        priors: Vec::new(),
+        kinematics_selection: None,
         ml: Some(ml),
     }
 }

@@ -5,19 +5,24 @@
 //! - [`report`]: the report of a solve (`--json`, `result.json`, the text report).
 //! - `select`: which samples take part (the one selection both estimators use).
 //! - `ml`, `seed`: the two estimators' paths from selected samples to a report.
+//! - [`kinematics`]: which kinematic parameters (`none`, `listed`, `select` on held-out
+//!   placements), and the report's prior and model-selection sections.
 //!
 //! Pure: no files, no sockets, no async. The caller reads the dataset and writes the outputs.
 
+pub mod kinematics;
 mod ml;
 pub mod report;
 mod seed;
 mod select;
 
+pub use kinematics::KinematicsMode;
 pub use report::{IdentifiedParameter, Method, ResultSummary, SolveReport};
 pub use select::SamplePose;
 
 use crate::core::identify::evaluation::EvaluationError;
 use crate::core::identify::ml::{MlError, MlSolution, NoiseModel, RobustLoss};
+use crate::core::identify::prior::PriorOptions;
 use crate::core::identify::seed::SeedError;
 use crate::core::identify::ParamId;
 use crate::format::dataset::Dataset;
@@ -35,6 +40,13 @@ pub struct SolveOptions {
     /// The noise figures the ML fit weights with; `None`: the dataset's own figures when it
     /// states them, else the defaults.
     pub noise: Option<NoiseModel>,
+    /// Which kinematic parameters: those listed in `params` (the default), none, or chosen
+    /// on held-out placements (ML only).
+    pub kinematics: KinematicsMode,
+    /// ML only: maximum a posteriori with these priors on the kinematic parameters (and the
+    /// jig's holes); `None`: the dataset's priors when it states them, else maximum
+    /// likelihood (`select` then uses the class defaults).
+    pub priors: Option<PriorOptions>,
     /// How the report names the dataset (a file path, a campaign id).
     pub dataset_label: String,
 }
@@ -47,6 +59,8 @@ impl Default for SolveOptions {
             robust: RobustLoss::None,
             estimate_jig: false,
             noise: None,
+            kinematics: KinematicsMode::Listed,
+            priors: None,
             dataset_label: String::new(),
         }
     }
@@ -59,6 +73,10 @@ pub enum SolveError {
     NoParams,
     #[error("`{0}` is listed twice")]
     DuplicateParam(String),
+    #[error("kinematics = none, but the parameter list names the kinematic parameter `{0}`")]
+    KinematicsNone(String),
+    #[error("{0} applies to the ML estimator only")]
+    MlOnly(&'static str),
     #[error("{given} jig poses given for {samples} samples")]
     PosesMismatch { given: usize, samples: usize },
     #[error("no sample gave a usable jig pose ({skipped} skipped)")]
@@ -106,6 +124,19 @@ pub fn solve_with_poses(
     for (i, p) in opts.params.iter().enumerate() {
         if opts.params[..i].contains(p) {
             return Err(SolveError::DuplicateParam(p.to_string()));
+        }
+    }
+    if opts.method == Method::Seed {
+        if opts.kinematics == KinematicsMode::Select {
+            return Err(SolveError::MlOnly("kinematics = select"));
+        }
+        if opts.priors.is_some() {
+            return Err(SolveError::MlOnly("a prior"));
+        }
+        if let Some(k) = opts.params.iter().find(|p| matches!(p, ParamId::Kin(_))) {
+            if opts.kinematics == KinematicsMode::None {
+                return Err(SolveError::KinematicsNone(k.to_string()));
+            }
         }
     }
     let selection = select::select(&dataset.data, poses);

@@ -65,6 +65,12 @@ pub struct SolveReport {
     pub evaluation: BeforeAfter,
     /// After calibration: each sample's jig-origin deviation from its placement's mean.
     pub residuals: Vec<SampleResidual>,
+    /// MAP only: every parameter with a prior, and how much the data moved it beyond it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub priors: Vec<super::kinematics::PriorRatioReport>,
+    /// `kinematics = "select"` only: the candidate models' held-out errors and the choice.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kinematics_selection: Option<super::kinematics::ModelSelectionReport>,
     /// The ML estimator's sections (`sensor_std`, held parameters, conditioning, residuals
     /// per string, validation), at the top level of the JSON.
     #[serde(flatten)]
@@ -292,6 +298,8 @@ impl SolveReport {
             },
             evaluation,
             residuals,
+            priors: Vec::new(),
+            kinematics_selection: None,
             ml: None,
         }
     }
@@ -339,6 +347,14 @@ impl SolveReport {
                     p.name, p.unit, p.nominal, p.identified, p.change
                 )?;
             }
+        }
+        if !self.priors.is_empty() {
+            writeln!(s)?;
+            super::kinematics::write_prior_ratios(&self.priors, s)?;
+        }
+        if let Some(k) = &self.kinematics_selection {
+            writeln!(s)?;
+            k.write_text(s)?;
         }
         let v = &self.sensor;
         writeln!(

@@ -11,7 +11,7 @@ use scpcal::cli::config::REFERENCE;
 use scpcal::core::plan::{Criterion, Objective};
 use scpcal::core::profile::LineOrientation;
 use scpcal::core::robot::DhConvention;
-use scpcal::daemon::config::{self, Method, RawConfig};
+use scpcal::daemon::config::{self, KinematicsMode, Method, RawConfig};
 use scpcal::devices::robot::config::{FlowControl, Parity};
 use scpcal::devices::robot::LinkConfig;
 use scpcal::devices::sensor::SensorMode;
@@ -213,6 +213,7 @@ fn every_value_of_every_closed_list_is_named() {
             variants::<LineOrientation>(bogus()),
         ),
         ("estimator.method", variants::<Method>(bogus())),
+        ("estimator.kinematics", variants::<KinematicsMode>(bogus())),
         ("plan.criterion", variants::<Criterion>(bogus())),
         ("plan.objective", variants::<Objective>(bogus())),
         ("link.parity", variants::<Parity>(bogus())),

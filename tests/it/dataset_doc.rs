@@ -48,6 +48,10 @@ fn protocol_example_parses() {
     );
     assert!((data.jig.string(StringId::A).to_jig.x - 80.02).abs() < 1e-12);
     assert!(d.extras.noise.is_some());
+    let priors = d.extras.priors.as_ref().expect("the example states priors");
+    assert_eq!(priors.angle_std_deg, 0.03);
+    assert_eq!(priors.jig_hole_std_mm, Some(0.05));
+    assert_eq!(priors.per_param.get("theta2"), Some(&0.01));
     let first = &d.extras.samples[0];
     assert!(first.timestamp.is_some() && first.sensor_frame.is_some());
     assert!(first.flange_pose_reported.is_some());

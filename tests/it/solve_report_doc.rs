@@ -78,8 +78,34 @@ fn protocol_example_has_the_fields_of_a_real_report() {
         report: None,
         robust: None,
         estimate_jig: false,
+        kinematics: scpcal::solve::KinematicsMode::Listed,
+        priors: false,
+        prior_angle_deg: None,
+        prior_length_mm: None,
+        prior_jig_mm: None,
+        prior_param: Vec::new(),
     };
-    let real = serde_json::to_value(solve(&args).unwrap().report).unwrap();
+    let mut real = serde_json::to_value(solve(&args).unwrap().report).unwrap();
+    // The kinematic sections come from a MAP solve and a model selection on the same data.
+    let map = SolveArgs {
+        priors: true,
+        ..args.clone()
+    };
+    let select = SolveArgs {
+        kinematics: scpcal::solve::KinematicsMode::Select,
+        params: Some(
+            ["x", "y", "z", "rx", "ry", "rz", "theta5"]
+                .map(String::from)
+                .to_vec(),
+        ),
+        ..args.clone()
+    };
+    let map = serde_json::to_value(solve(&map).unwrap().report).unwrap();
+    let select = serde_json::to_value(solve(&select).unwrap().report).unwrap();
+    real["priors"] = map["priors"].clone();
+    real["kinematics_selection"] = select["kinematics_selection"].clone();
+    assert!(!real["priors"].as_array().unwrap().is_empty());
+    assert!(real["kinematics_selection"]["chosen"].is_string());
     for key in ["skipped_samples", "outliers", "held"] {
         assert!(
             !real[key].as_array().unwrap().is_empty(),

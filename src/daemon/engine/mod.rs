@@ -150,8 +150,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         Ok(engine)
     }
 
-    /// A campaign's dataset before its first sample. It states the configured noise figures,
-    /// so an offline `scpcal solve` of the file weights as the daemon did.
+    /// A campaign's dataset before its first sample. It states the configured noise figures
+    /// (and priors, when the estimator uses them), so an offline `scpcal solve` of the file
+    /// weights as the daemon did.
     fn empty_dataset(&self, record: &CampaignRecord) -> Dataset {
         let s = &self.settings;
         let mut dataset = Dataset::new(CalibrationData {
@@ -165,6 +166,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             sensor_sigma_mm: s.noise.sensor_sigma_mm,
             joint_sigma_deg: s.noise.joint_sigma_deg,
         });
+        dataset.extras.priors = s.priors.clone();
         dataset
     }
 

@@ -486,3 +486,35 @@ proptest! {
         let _ = Dataset::from_json_bytes(&deleted);
     }
 }
+
+#[test]
+fn priors_are_read_checked_and_written_back() {
+    let mut v = valid();
+    v["priors"] = json!({"length_std_mm": 0.3, "per_param": {"theta2": 0.01}});
+    let d = parse(&v).unwrap();
+    let p = d.extras.priors.clone().expect("priors read");
+    assert_eq!(p.length_std_mm, 0.3);
+    assert_eq!(p.angle_std_deg, 0.05, "a missing class takes its default");
+    assert_eq!(p.per_param.get("theta2"), Some(&0.01));
+    let again = Dataset::from_json_str(&d.to_json_string().unwrap()).unwrap();
+    assert_eq!(again.extras.priors, Some(p));
+
+    for (priors, named) in [
+        (json!({"angle_std_deg": 0.0}), "priors.angle_std_deg"),
+        (json!({"jig_hole_std_mm": -1.0}), "priors.jig_hole_std_mm"),
+        (
+            json!({"per_param": {"theta9": 0.1}}),
+            "priors.per_param.theta9",
+        ),
+        (json!({"per_param": {"d2": 0.0}}), "priors.per_param.d2"),
+        (
+            json!({"lenght_std_mm": 0.3}),
+            "unknown field `lenght_std_mm`",
+        ),
+        (json!({"per_param": {"d2": "x"}}), "priors.per_param"),
+    ] {
+        let mut v = valid();
+        v["priors"] = priors;
+        assert_contains(&parse(&v).unwrap_err().to_string(), &[named]);
+    }
+}
