@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// Every `cmd` the server knows, in the order `protocol/operator.md` lists them.
-pub const COMMAND_NAMES: [&str; 14] = [
+pub const COMMAND_NAMES: [&str; 15] = [
     "status", "start", "continue", "abort", "stop", "resume", "result", "accept", "reject",
     "history", "rollback", "teach", "verify", "check", SUBSCRIBE,
 ];

@@ -542,7 +542,7 @@ pub fn reply_commands() -> Vec<scpcal::daemon::api::Command> {
         Command::Abort,
         Command::Resume,
         Command::Result { campaign: None },
-        Command::Accept,
+        Command::Accept { force: false },
         Command::Reject,
         Command::History,
         Command::Rollback {
@@ -552,6 +552,9 @@ pub fn reply_commands() -> Vec<scpcal::daemon::api::Command> {
             placement: "P1".into(),
         },
         Command::Verify,
+        // Appended, not inserted: the seed corpus's first bytes index this list.
+        Command::Stop,
+        Command::Check,
     ]
 }
 
