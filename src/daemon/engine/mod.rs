@@ -489,10 +489,12 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             });
         })
         .await;
-        self.health.robot = match &report.outcome {
-            Ok(()) => DeviceHealth::Connected,
-            Err(e) => DeviceHealth::Error(e.to_string()),
-        };
+        match &report.outcome {
+            // A controller that cannot move stays shown as such: a STOP says nothing of that.
+            Ok(()) if matches!(self.health.robot, DeviceHealth::NotReady(_)) => {}
+            Ok(()) => self.health.robot = DeviceHealth::Connected,
+            Err(e) => self.health.robot = DeviceHealth::Error(e.to_string()),
+        }
         if report.first_error.is_some() {
             self.publish(inbox);
             let _ = inbox.events.send(Event::StopRetried {
