@@ -458,8 +458,19 @@ fn the_demo_runs_a_whole_campaign_and_prints_its_error() {
         "a line starts with `error:` on success: {stdout}"
     );
     assert!(stdout.contains("phase: waiting for jig"), "{stdout}");
-    // The error line is the last one.
+    // The error line is the last one, and the verdict comes just before it.
     assert_eq!(stdout.lines().last(), Some(line), "{stdout}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    let verdict = lines
+        .iter()
+        .rposition(|l| l.starts_with("verdict: "))
+        .unwrap_or_else(|| panic!("no verdict line: {stdout}"));
+    assert!(
+        lines[verdict + 1..lines.len() - 1]
+            .iter()
+            .all(|l| l.starts_with("  - ")),
+        "only the verdict's reasons between it and the last line: {stdout}"
+    );
 }
 
 #[test]

@@ -213,3 +213,100 @@ fn other_bad_inputs_and_usage_errors() {
     assert_eq!(scpcal(&["frobnicate"]).status.code(), Some(64));
     assert_eq!(scpcal(&["--help"]).status.code(), Some(0));
 }
+
+/// Every report ends with its verdict; `--strict` exits 3 on `fail` after printing the
+/// report; the seed estimator never passes; three samples from one placement fail and say
+/// why; `--acceptance` reads the `[acceptance]` table of a configuration file.
+#[test]
+fn the_verdict_is_printed_and_strict_exits_3_on_fail() {
+    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let data = cell.seeded_dataset().unwrap();
+    let file = write_temp(to_json_string(&data).unwrap().as_bytes());
+    let path = file.path().to_str().unwrap();
+
+    let ml = scpcal(&["solve", path, "--strict"]);
+    let text = String::from_utf8_lossy(&ml.stdout);
+    assert_eq!(
+        ml.status.code(),
+        Some(0),
+        "{text}{}",
+        String::from_utf8_lossy(&ml.stderr)
+    );
+    assert!(
+        text.trim_end()
+            .ends_with("verdict: pass (every [acceptance] criterion is met)"),
+        "{text}"
+    );
+
+    let seed = scpcal(&["solve", path, "--method", "seed", "--strict"]);
+    let text = String::from_utf8_lossy(&seed.stdout);
+    assert_eq!(seed.status.code(), Some(3), "{text}");
+    assert!(text.contains("\nverdict: fail\n"), "{text}");
+    assert!(text.contains("method seed gives no uncertainty"), "{text}");
+    assert!(
+        String::from_utf8_lossy(&seed.stderr).contains("fails its verdict (--strict)"),
+        "{seed:?}"
+    );
+    // Without --strict the same verdict is printed and the exit is 0.
+    assert_eq!(
+        scpcal(&["solve", path, "--method", "seed"]).status.code(),
+        Some(0)
+    );
+
+    let mut few = data.clone();
+    few.samples.retain(|s| s.placement == 0);
+    few.samples.truncate(3);
+    let few_file = write_temp(to_json_string(&few).unwrap().as_bytes());
+    let out = scpcal(&["solve", few_file.path().to_str().unwrap(), "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["verdict"]["verdict"], "fail");
+    let reasons: Vec<&str> = report["verdict"]["reasons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for needle in [
+        "only 3 samples used, at least 15",
+        "only 1 placements, at least 3",
+    ] {
+        assert!(
+            reasons.iter().any(|r| r.contains(needle)),
+            "{needle}: {reasons:?}"
+        );
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let strict_config = dir.path().join("scpcal.toml");
+    std::fs::write(&strict_config, "[acceptance]\nmin_samples = 1000\n").unwrap();
+    let out = scpcal(&[
+        "solve",
+        path,
+        "--strict",
+        "--acceptance",
+        strict_config.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("at least 1000 needed (min_samples)"),
+        "{out:?}"
+    );
+    std::fs::write(&strict_config, "[acceptance]\nmin_samples = \"many\"\n").unwrap();
+    let out = scpcal(&[
+        "solve",
+        path,
+        "--acceptance",
+        strict_config.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("[acceptance]"),
+        "{out:?}"
+    );
+}

@@ -399,3 +399,46 @@ fn exit_codes_tell_refusal_from_unreachable() {
     assert_eq!(stopped(Phase::Aborted).map(|s| s.0), Some(5));
     assert_eq!(stopped(Phase::WaitingForJig), None);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(13),
+        ..proptest::prelude::ProptestConfig::default()
+    })]
+
+    /// Any bytes a daemon (or an impostor) sends as the answer to `check`, `verify`, `result`
+    /// or `history` are read into the typed reply or refused with an error, never a panic;
+    /// what is read prints.
+    #[test]
+    fn any_reply_bytes_are_read_or_refused(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..512)) {
+        if let Ok(value) = serde_json::from_slice::<Value>(&bytes) {
+            for command in [Command::Check, Command::Verify, Command::Result { campaign: None }, Command::History] {
+                if let Ok(reply) = Reply::from_wire(&command, value.clone()) {
+                    let _ = format_reply(&command, &reply);
+                }
+            }
+        }
+    }
+
+    /// Well-formed `check` answers with arbitrary figures print without panicking.
+    #[test]
+    fn any_check_figures_print(tilt_ab in proptest::num::f64::ANY, tilt_ac in proptest::num::f64::ANY, frame in proptest::prelude::any::<u64>(), ok in proptest::prelude::any::<bool>()) {
+        let report = crate::daemon::api::CheckReport {
+            controller: None,
+            state: None,
+            ready_for_motion: ok,
+            joints_deg: Some(vec![tilt_ab, tilt_ac]),
+            sensor_frame: Some(frame),
+            five_points: ok,
+            t_sensor_jig: None,
+            face_tilts_deg: Some([tilt_ab, tilt_ac]),
+            jig_seen: false,
+            problems: vec![],
+            warnings: crate::daemon::engine::ambiguity_warning([tilt_ab, tilt_ac]).into_iter().collect(),
+            ok,
+        };
+        let text = format_reply(&Command::Check, &Reply::Checked(Box::new(report)));
+        proptest::prop_assert!(text.contains("check: "));
+    }
+}

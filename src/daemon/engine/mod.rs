@@ -21,6 +21,7 @@
 //! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
 
 mod check;
+pub use check::ambiguity_warning;
 mod commands;
 mod current;
 pub mod error;
