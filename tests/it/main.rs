@@ -22,6 +22,7 @@ mod mock_cell_doc;
 mod motion_safety;
 mod msrv;
 mod operator;
+mod operator_doc;
 mod plan;
 mod plan_default_poses;
 mod power_loss;

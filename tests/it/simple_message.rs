@@ -40,8 +40,8 @@ async fn a_full_campaign_against_the_motoman_server() {
     campaign_over(RobotProtocol::Motoman).await;
 }
 
-/// Robot faults switched on as the move to the second pose arrives, for one profile of each
-/// kind; the README's simple_message fault rows.
+/// Robot faults switched on as the move to the second pose arrives, for every profile; the
+/// README's simple_message fault table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Fault {
     LinkDropped,
@@ -204,12 +204,16 @@ async fn fault_cell(protocol: RobotProtocol, fault: Fault) -> String {
 async fn robot_faults_while_moving_pause_stop_and_resume_on_every_profile_kind() {
     let protocols = [
         (RobotProtocol::Abb, "abb (download)"),
-        (RobotProtocol::Staubli, "staubli (streaming)"),
+        (
+            RobotProtocol::Fanuc,
+            "fanuc (streaming, replies before moving)",
+        ),
         (RobotProtocol::Motoman, "motoman (MotoROS)"),
+        (RobotProtocol::Staubli, "staubli (streaming)"),
     ];
     let mut table = String::from("| fault while moving | ");
     table += &protocols.map(|(_, n)| n).join(" | ");
-    table += " |\n|---|---|---|---|\n";
+    table += " |\n|---|---|---|---|---|\n";
     for fault in FAULTS {
         let mut row = vec![fault_name(fault).to_string()];
         for (protocol, _) in protocols {

@@ -1,7 +1,7 @@
 //! simple_message faults, one profile of each kind (streaming: Stäubli and Fanuc, download:
-//! ABB, MotoROS: Motoman), over real sockets against the vendor mocks: what the client
-//! reports, that STOP is sent, and that no move is ever sent twice on the client's own
-//! initiative.
+//! ABB, MotoROS: Motoman), and Fanuc through all of them, over real sockets against the
+//! vendor mocks: what the client reports, that STOP is sent, and that no move is ever sent
+//! twice on the client's own initiative.
 
 use scpcal::devices::robot::config::{Backoff, ClientSettings, RobotLinkConfig, Settle};
 use scpcal::devices::robot::message::ControllerMode;
@@ -209,6 +209,78 @@ async fn fanuc_a_length_prefix_out_of_step_drops_the_link_and_the_move_is_not_re
     assert_eq!(r.robot.counters().moves_received, 1);
     let joints = r.client.read_joints().await.unwrap();
     assert!((joints[0] - 10.0).abs() < 0.05, "{joints:?}");
+}
+
+/// Fanuc runs the faults the other profiles run above (e-stop during a move, a silent state
+/// socket, a motion that never settles, garbage before a reply): the same outcomes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fanuc_runs_the_same_faults_with_the_same_outcomes() {
+    // E-stop while moving: STOP is sent and acknowledged (`ros_relay.kl` answers -4), the
+    // fault is reported, and the next move is refused before the wire.
+    let mut r = rig(Profile::Fanuc, 50.0, 10_000).await;
+    r.robot
+        .faults(|f| f.estop_during_next_move = Some(Duration::from_millis(60)));
+    let err = r.client.move_and_settle(&target(20.0)).await.unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RobotError::FaultDuringMove {
+                reason: NotReady::EStop,
+                stop: StopOutcome::Acknowledged,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(r.robot.counters().stops >= 1);
+    let again = r.client.move_to(&target(5.0)).await.unwrap_err();
+    assert!(
+        matches!(again, RobotError::NotReady(NotReady::EStop)),
+        "{again}"
+    );
+    assert_eq!(r.robot.counters().moves_received, 1);
+
+    // Silence on the state socket while settling: a lost link, and the point is not resent.
+    let mut r = rig(Profile::Fanuc, 50.0, 10_000).await;
+    r.client.move_to(&target(20.0)).await.unwrap();
+    r.robot.faults(|f| f.silent = true);
+    let err = r
+        .client
+        .wait_settled(&target(20.0).joints_deg)
+        .await
+        .unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, RobotError::Disconnected { .. }), "{text}");
+    assert!(text.contains("no state message within 200 ms"), "{text}");
+    r.robot.faults(|f| f.silent = false);
+    r.client.state().await.unwrap();
+    assert_eq!(r.robot.counters().moves_received, 1, "not sent again");
+
+    // Never settling: the deadline, then an acknowledged STOP, and the arm at rest.
+    let mut r = rig(Profile::Fanuc, 500.0, 600).await;
+    r.robot.faults(|f| f.never_settle = true);
+    let err = r.client.move_and_settle(&target(5.0)).await.unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RobotError::SettleDeadline {
+                stop: StopOutcome::Acknowledged,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(!r.robot.with_state(|s| s.in_motion()));
+
+    // Garbage before the reply to STOP: the link resynchronises by reconnecting and STOP,
+    // repeatable, gets through.
+    let mut r = rig(Profile::Fanuc, 500.0, 5000).await;
+    r.client.state().await.unwrap();
+    r.robot
+        .faults(|f| f.garbage_before_next_reply = Some(vec![0xff, 0xff, 0xff, 0x7f, 1, 2]));
+    let stop = r.client.stop().await;
+    assert!(stop.is_ok(), "{stop:?}");
+    assert!(r.robot.counters().stops >= 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

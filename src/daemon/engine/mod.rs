@@ -15,7 +15,8 @@
 //!
 //! Where each concern lives: this file, the loop and the racing of work against commands;
 //! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
-//! `preflight`, the checks before motion and the planning glue; `measure`, a pose's
+//! `preflight`, the checks before motion and the planning glue; `predict`, the
+//! prediction again from each placement's measured jig pose (listed poses); `measure`, a pose's
 //! measurement and the quality gate; `verify`; [`persist`], every store write on the blocking
 //! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
 
