@@ -30,11 +30,14 @@
 //!   - [`core::identify::prior`] and [`core::identify::selection`]: MAP priors per kinematic
 //!     parameter; choosing the kinematic model on held-out placements.
 //!   - [`core::plan`]: pose planning, including whole-arm viewpoints (`viewpoints`), the
-//!     predicted point error over a workspace (`point_error`) and the design minimising it
-//!     (`whole_arm`).
+//!     predicted point error over a workspace (`point_error`), the design minimising it
+//!     (`whole_arm`) and the planner's `scp-and-kinematics` objective built on them
+//!     (`point_plan`).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`solve`]: the identification layer: a dataset and typed options in, a typed solution and
 //!   its report (`protocol/solve-report.md`) out; used by `scpcal solve` and the daemon alike.
+//!   [`solve::kinematics`]: which kinematic parameters (`none`, `listed`, `select` on held-out
+//!   placements) with their priors, and the report's sections on them.
 //! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
 //!   pure functions of the identified `t_flange_sensor`.
 //! - [`report`]: pure formatting of results: the ML report sections, the SVG picture, the

@@ -88,7 +88,9 @@ pub fn to_text(f: &PlanFile) -> String {
     };
     let objective = match f.objective {
         crate::core::plan::Objective::Scp => "the SCP",
-        crate::core::plan::Objective::ScpAndKinematics => "the SCP and the kinematic parameters",
+        crate::core::plan::Objective::ScpAndKinematics => {
+            "the predicted point error over the workspace (SCP and every DH parameter, MAP)"
+        }
     };
     let _ = writeln!(
         s,
@@ -176,6 +178,31 @@ pub fn to_text(f: &PlanFile) -> String {
     }
     if let Some(w) = &pr.warning {
         let _ = writeln!(s, "warning: {w}");
+    }
+    if let Some(e) = &f.point_error {
+        let _ = writeln!(
+            s,
+            "\npredicted point error over the workspace ({} poses x {} sheet points, RMS after \
+             the best rigid alignment): {:.3} mm with the SCP and every DH parameter (MAP), \
+             {:.3} mm with the SCP only",
+            e.workspace_poses, e.workspace_points_per_pose, e.predicted_mm, e.scp_only_mm
+        );
+        match (e.target_point_error_mm, &e.needed) {
+            (Some(t), Some(n)) => {
+                let _ = writeln!(
+                    s,
+                    "  target {t} mm: reached with {} placements x {} poses ({:.3} mm predicted)",
+                    n.placements, n.poses_per_placement, n.predicted_mm
+                );
+            }
+            (Some(t), None) => {
+                let _ = writeln!(
+                    s,
+                    "  target {t} mm: not reached by this plan's placements and poses"
+                );
+            }
+            (None, _) => {}
+        }
     }
     s
 }

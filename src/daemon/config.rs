@@ -258,9 +258,11 @@ pub struct RawPlacement {
 pub struct RawGenerate {
     /// The taught pose, degrees.
     pub taught: Vec<f64>,
-    /// Joints (1-based) moved around it.
-    pub moved_joints: Vec<usize>,
+    /// Joints (1-based) moved around it, or `"all"`: whole-arm viewpoints around the jig
+    /// reached by inverse kinematics (then no `range_deg`).
+    pub moved_joints: MovedJoints,
     /// Half-range of each moved joint, degrees.
+    #[serde(default)]
     pub range_deg: Vec<f64>,
     /// Poses to measure.
     pub count: usize,
@@ -277,6 +279,21 @@ pub struct RawGenerate {
     pub t_sensor_jig_at_taught: Option<Pose6>,
 }
 
+/// `moved_joints`: a list of 1-based joints, or `"all"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum MovedJoints {
+    List(Vec<usize>),
+    Named(WholeArm),
+}
+
+/// The one name `moved_joints` takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WholeArm {
+    #[serde(rename = "all")]
+    All,
+}
+
 fn default_candidates() -> usize {
     500
 }
@@ -291,6 +308,8 @@ pub enum PoseSource {
 #[derive(Debug, Clone, PartialEq)]
 pub struct GenerateSettings {
     pub taught_deg: Vec<f64>,
+    /// Whole-arm viewpoints (`moved_joints = "all"`); `moved_joints` is then empty.
+    pub whole_arm: bool,
     pub moved_joints: Vec<usize>,
     pub range_deg: Vec<f64>,
     pub count: usize,
@@ -839,14 +858,22 @@ fn campaign_from_raw(
                 let mut taught = f.clone();
                 taught.push(key("taught"));
                 check_pose(&taught, &g.taught)?;
-                let joints_ok = g.moved_joints.len() == g.range_deg.len()
-                    && !g.moved_joints.is_empty()
-                    && g.moved_joints.iter().all(|j| (1..=n).contains(j))
-                    && g.range_deg.iter().all(|r| r.is_finite() && *r > 0.0);
+                let (whole_arm, moved_joints) = match &g.moved_joints {
+                    MovedJoints::Named(WholeArm::All) => (true, Vec::new()),
+                    MovedJoints::List(list) => (false, list.clone()),
+                };
+                let joints_ok = if whole_arm {
+                    g.range_deg.is_empty()
+                } else {
+                    moved_joints.len() == g.range_deg.len()
+                        && !moved_joints.is_empty()
+                        && moved_joints.iter().all(|j| (1..=n).contains(j))
+                        && g.range_deg.iter().all(|r| r.is_finite() && *r > 0.0)
+                };
                 if !joints_ok {
                     return Err((
                         FieldPath(f),
-                        format!("moved_joints (1..={n}) and range_deg (> 0) must be non-empty lists of equal length"),
+                        format!("moved_joints (1..={n}) and range_deg (> 0) must be non-empty lists of equal length, or moved_joints = \"all\" without range_deg"),
                     ));
                 }
                 if g.count < 2 || g.candidates < g.count || g.candidates > 100_000 {
@@ -865,7 +892,8 @@ fn campaign_from_raw(
                 }
                 PoseSource::Generated(GenerateSettings {
                     taught_deg: g.taught.clone(),
-                    moved_joints: g.moved_joints.clone(),
+                    whole_arm,
+                    moved_joints,
                     range_deg: g.range_deg.clone(),
                     count: g.count,
                     candidates: g.candidates,
@@ -998,5 +1026,78 @@ mod tests {
             t["A"][1] = t["A"][0].clone();
         }));
         assert!(e.contains("jig.strings.A"), "{e}");
+    }
+
+    #[test]
+    fn kinematics_priors_and_whole_arm_placements() {
+        let s = parse(EXAMPLE, "t.toml").unwrap();
+        assert_eq!(s.kinematics, KinematicsMode::Listed);
+        assert!(s.priors.is_none(), "maximum likelihood unless asked");
+        let select = EXAMPLE.replacen(
+            "[estimator]\n",
+            "[estimator.priors]\nlength_std_mm = 0.2\nper_param = { theta2 = 0.01 }\n\n[estimator]\nkinematics = \"select\"\n",
+            1,
+        );
+        let s = parse(&select, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.kinematics, KinematicsMode::Select);
+        let p = s.priors.expect("select weighs with the priors");
+        assert_eq!(p.length_std_mm, 0.2);
+        assert_eq!(p.per_param.get("theta2"), Some(&0.01));
+
+        let bad = EXAMPLE.replacen(
+            "[estimator]\n",
+            "[estimator.priors]\nper_param = { theta9 = 0.01 }\n\n[estimator]\nuse_priors = true\n",
+            1,
+        );
+        assert!(
+            err(&bad).contains("estimator.priors.per_param.theta9"),
+            "{}",
+            err(&bad)
+        );
+        let none = EXAMPLE
+            .replacen("[estimator]\n", "[estimator]\nkinematics = \"none\"\n", 1)
+            .replacen(
+                "params = [\"x\", \"y\", \"z\", \"rx\", \"ry\", \"rz\"]",
+                "params = [\"x\", \"y\", \"z\", \"rx\", \"ry\", \"rz\", \"a2\"]",
+                1,
+            );
+        assert!(
+            err(&none).contains("`a2` is a kinematic parameter"),
+            "{}",
+            err(&none)
+        );
+
+        let whole = EXAMPLE.replacen(
+            "moved_joints = [4, 5, 6], range_deg = [6.0, 6.0, 20.0]",
+            "moved_joints = \"all\"",
+            1,
+        );
+        let s = parse(&whole, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        let generated: Vec<bool> = s
+            .campaigns
+            .values()
+            .flatten()
+            .filter_map(|p| match &p.poses {
+                PoseSource::Generated(g) => Some(g.whole_arm),
+                PoseSource::Explicit(_) => None,
+            })
+            .collect();
+        assert_eq!(generated.iter().filter(|w| **w).count(), 1, "{generated:?}");
+        let with_range = EXAMPLE.replacen(
+            "moved_joints = [4, 5, 6], range_deg",
+            "moved_joints = \"all\", range_deg",
+            1,
+        );
+        assert!(
+            err(&with_range).contains("without range_deg"),
+            "{}",
+            err(&with_range)
+        );
+        let other_name = EXAMPLE.replacen("moved_joints = [4, 5, 6]", "moved_joints = \"most\"", 1);
+        assert!(
+            err(&other_name).starts_with("t.toml:"),
+            "{}",
+            err(&other_name)
+        );
     }
 }

@@ -99,6 +99,9 @@ fn base_request(settings: &Settings) -> PlanRequest {
         options: settings.plan.clone(),
         identifiability: IdentifiabilityOptions::default(),
         placements: Vec::new(),
+        // The MAP estimate whose point error `scp-and-kinematics` predicts.
+        priors: settings.priors.clone().unwrap_or_default(),
+        estimate_jig: settings.estimate_jig,
     }
 }
 
@@ -158,10 +161,12 @@ fn a_priori_placement(
         range_rad: Vec::new(),
         candidates: 0,
         seed: 0,
+        whole_arm: false,
     };
     if let PoseSource::Generated(g) = &placement.poses {
         request.add = g.count.saturating_sub(poses_deg.len());
         request.moved_joints = g.moved_joints.iter().map(|j| j.saturating_sub(1)).collect();
+        request.whole_arm = g.whole_arm;
         request.range_rad = rad(&g.range_deg);
         request.candidates = g.candidates;
         request.seed = g.seed;
@@ -293,6 +298,7 @@ pub fn plan_after_first_sample(
             range_rad: Vec::new(),
             candidates: 0,
             seed: 0,
+            whole_arm: false,
         };
         if p == current {
             current_index = Some(request.placements.len());
@@ -309,6 +315,7 @@ pub fn plan_after_first_sample(
             }
             r.add = g.count.saturating_sub(planned.max(1));
             r.moved_joints = g.moved_joints.iter().map(|j| j.saturating_sub(1)).collect();
+            r.whole_arm = g.whole_arm;
             r.range_rad = rad(&g.range_deg);
             r.candidates = g.candidates;
             r.seed = g.seed;

@@ -42,6 +42,47 @@ pub struct PlanFile {
     pub noise: PlanNoise,
     pub placements: Vec<PlanPlacement>,
     pub prediction: PlanFilePrediction,
+    /// `scp-and-kinematics` only: the predicted point error over the workspace.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point_error: Option<PointErrorEntry>,
+}
+
+/// The predicted point error of a plan, mm: RMS over the workspace's points after the best
+/// rigid alignment, of a MAP estimate of the SCP and every DH parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointErrorEntry {
+    pub workspace_poses: usize,
+    pub workspace_points_per_pose: usize,
+    /// The whole plan.
+    pub predicted_mm: f64,
+    /// The same poses with only the SCP identified.
+    pub scp_only_mm: f64,
+    pub target_point_error_mm: Option<f64>,
+    /// The smallest campaign predicted to reach the target (`null`: none up to this plan's
+    /// size, or no target).
+    pub needed: Option<CampaignSizeEntry>,
+    /// The first `placements` placements with the first `poses_per_placement` poses each (in
+    /// the order the design chose them).
+    pub curve: Vec<CampaignSizeEntry>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignSizeEntry {
+    pub placements: usize,
+    pub poses_per_placement: usize,
+    pub predicted_mm: f64,
+}
+
+impl From<&crate::core::plan::whole_arm::CampaignSize> for CampaignSizeEntry {
+    fn from(c: &crate::core::plan::whole_arm::CampaignSize) -> Self {
+        CampaignSizeEntry {
+            placements: c.placements,
+            poses_per_placement: c.poses_per_placement,
+            predicted_mm: c.predicted_mm,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -221,6 +262,15 @@ impl PlanFile {
                     rounds: d.rounds,
                 }),
             },
+            point_error: plan.point_error.as_ref().map(|e| PointErrorEntry {
+                workspace_poses: e.workspace_poses,
+                workspace_points_per_pose: e.workspace_points,
+                predicted_mm: e.predicted_mm,
+                scp_only_mm: e.scp_only_mm,
+                target_point_error_mm: e.target_mm,
+                needed: e.needed.as_ref().map(CampaignSizeEntry::from),
+                curve: e.curve.iter().map(CampaignSizeEntry::from).collect(),
+            }),
         }
     }
 
@@ -248,6 +298,19 @@ impl PlanFile {
         }
         if self.pose_convention != POSE_CONVENTION {
             return Err(PlanFileError::WrongConvention(self.pose_convention.clone()));
+        }
+        if let Some(e) = &self.point_error {
+            let finite = [e.predicted_mm, e.scp_only_mm]
+                .into_iter()
+                .chain(e.target_point_error_mm)
+                .chain(e.needed.iter().map(|c| c.predicted_mm))
+                .chain(e.curve.iter().map(|c| c.predicted_mm))
+                .all(f64::is_finite);
+            if !finite {
+                return Err(PlanFileError::Json(
+                    "point_error: every figure must be a finite number".into(),
+                ));
+            }
         }
         for p in &self.placements {
             let bad = |message: &str| PlanFileError::Placement {

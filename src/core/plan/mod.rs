@@ -13,11 +13,15 @@
 //!   alignment) of any campaign and model, MAP priors included.
 //! - [`whole_arm`]: the `scp-and-kinematics` design minimising it over viewpoint candidates,
 //!   and the campaign size that reaches a target.
+//! - [`point_plan`]: the `scp-and-kinematics` objective inside the planner: the selection
+//!   minimising the point error over the configured workspace, and the campaign size that
+//!   reaches `target_point_error_mm`.
 //! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection.
 pub mod candidates;
 pub mod design;
 pub mod planner;
 pub mod point_error;
+pub mod point_plan;
 pub mod predict;
 pub mod viewpoints;
 pub mod whole_arm;

@@ -20,7 +20,10 @@ use super::candidates::{
     CandidateError, CandidateSettings,
 };
 use super::design::{Block, Criterion, Design, DesignError, DesignSpace, ROWS};
+use super::point_error::PointErrorError;
+use super::point_plan::{PointErrorPlan, PointErrorSetup};
 use super::predict::{predict, unknowns_for, PlanPrediction, PredictError};
+use super::viewpoints::{draw_viewpoints, ViewpointContext, ViewpointRanges};
 use crate::core::fov::SensorFov;
 use crate::core::identify::ml::{
     whitened_jacobian, HeldParam, MlError, MlState, NoiseModel, Unknown,
@@ -28,6 +31,7 @@ use crate::core::identify::ml::{
 use crate::core::identify::observability::{
     predicted_covariance, IdentifiabilityOptions, ObservabilityError,
 };
+use crate::core::identify::prior::PriorOptions;
 use crate::core::identify::ParamId;
 use crate::core::jig::Jig;
 use crate::core::pose::{Iso3, PoseParams};
@@ -77,6 +81,15 @@ pub struct PlanOptions {
     pub exchange_rounds: usize,
     /// Draws per wanted candidate before giving up.
     pub draws_per_candidate: usize,
+    /// `scp-and-kinematics`: where the cell scans, joint readings in degrees (empty: every
+    /// placement's taught or given poses).
+    pub workspace_poses_deg: Vec<Vec<f64>>,
+    /// `scp-and-kinematics`: sheet points `[y, z]` in `{P}`, mm, measured at each workspace
+    /// pose (empty: three across the middle of the field of view at mid stand-off).
+    pub workspace_points_yz_mm: Vec<[f64; 2]>,
+    /// `scp-and-kinematics`: the plan says how many placements x poses reach this predicted
+    /// point error, mm.
+    pub target_point_error_mm: Option<f64>,
 }
 
 impl Default for PlanOptions {
@@ -89,6 +102,9 @@ impl Default for PlanOptions {
             string_margin: 0.05,
             exchange_rounds: 20,
             draws_per_candidate: 50,
+            workspace_poses_deg: Vec::new(),
+            workspace_points_yz_mm: Vec::new(),
+            target_point_error_mm: None,
         }
     }
 }
@@ -115,6 +131,22 @@ impl PlanOptions {
         if self.exchange_rounds > 1000 || !(1..=10_000).contains(&self.draws_per_candidate) {
             return Err("exchange_rounds must be at most 1000 and draws_per_candidate 1..=10000");
         }
+        if self.workspace_poses_deg.len() > MAX_POSES
+            || self.workspace_points_yz_mm.len() > MAX_POSES
+            || !self
+                .workspace_poses_deg
+                .iter()
+                .flatten()
+                .chain(self.workspace_points_yz_mm.iter().flatten())
+                .all(|v| v.is_finite())
+        {
+            return Err("workspace_poses_deg and workspace_points_yz_mm: at most 1000 entries of finite numbers");
+        }
+        if let Some(t) = self.target_point_error_mm {
+            if !(t.is_finite() && t > 0.0) {
+                return Err("target_point_error_mm must be a positive number");
+            }
+        }
         Ok(())
     }
 }
@@ -139,6 +171,10 @@ pub struct PlacementRequest {
     pub candidates: usize,
     /// Seed of the candidate draw.
     pub seed: u64,
+    /// Whole-arm candidates (`moved_joints = "all"`): viewpoints around the jig reached by
+    /// inverse kinematics ([`super::viewpoints`]), every joint moving; `moved_joints` and
+    /// `range_rad` are then unused.
+    pub whole_arm: bool,
 }
 
 /// Everything the planner needs.
@@ -156,6 +192,10 @@ pub struct PlanRequest {
     pub options: PlanOptions,
     pub identifiability: IdentifiabilityOptions,
     pub placements: Vec<PlacementRequest>,
+    /// `scp-and-kinematics`: the priors of the MAP estimate whose point error is predicted.
+    pub priors: PriorOptions,
+    /// `scp-and-kinematics`: the jig's holes are estimated too.
+    pub estimate_jig: bool,
 }
 
 /// Why no plan could be made.
@@ -184,6 +224,8 @@ pub enum PlanError {
     Design(#[from] DesignError),
     #[error(transparent)]
     Predict(#[from] PredictError),
+    #[error("point error prediction: {0}")]
+    PointError(#[from] PointErrorError),
 }
 
 /// The poses of one placement.
@@ -225,8 +267,11 @@ pub struct Plan {
     pub lever_arm_mm: f64,
     /// Parameters not even all candidates together can determine (left out of the design).
     pub undeterminable: Vec<HeldParam>,
-    /// `None` when nothing was selected (every pose fixed).
+    /// `None` when nothing was selected (every pose fixed) or the selection minimised the
+    /// point error.
     pub design: Option<DesignSummary>,
+    /// `scp-and-kinematics`: the predicted point error over the workspace.
+    pub point_error: Option<PointErrorPlan>,
 }
 
 /// A request with its candidates drawn and their Jacobian blocks built: select, or evaluate
@@ -242,6 +287,8 @@ pub struct Prepared {
     space: DesignSpace,
     undeterminable: Vec<HeldParam>,
     lever_arm_mm: f64,
+    /// `scp-and-kinematics`: the point-error model the selection minimises.
+    point_error: Option<PointErrorSetup>,
 }
 
 fn placement_error(p: &PlacementRequest, message: impl Into<String>) -> PlanError {
@@ -327,6 +374,10 @@ impl Prepared {
                 string_margin: req.options.string_margin,
             };
             let mut rng = rand::rngs::StdRng::seed_from_u64(p.seed);
+            if p.whole_arm {
+                candidates.push(whole_arm_candidates(&req, p, &t_flange_sensor, &mut rng)?);
+                continue;
+            }
             let drawn = draw_candidates(
                 &req.robot,
                 &t_flange_sensor,
@@ -438,6 +489,9 @@ impl Prepared {
             quotas: req.placements.iter().map(|p| p.add).collect(),
             exchange_rounds: req.options.exchange_rounds,
         };
+        let point_error = (req.options.objective == Objective::ScpAndKinematics)
+            .then(|| PointErrorSetup::new(&req, &state, &names))
+            .transpose()?;
         Ok(Prepared {
             request: req,
             state,
@@ -447,6 +501,7 @@ impl Prepared {
             space,
             undeterminable,
             lever_arm_mm,
+            point_error,
         })
     }
 
@@ -483,6 +538,9 @@ impl Prepared {
     pub fn select(&self) -> Result<(Vec<Vec<usize>>, Option<Design>), PlanError> {
         if self.space.quotas.iter().all(|q| *q == 0) {
             return Ok((vec![Vec::new(); self.placements()], None));
+        }
+        if let Some(pe) = &self.point_error {
+            return Ok((pe.select(&self.request, &self.candidates)?, None));
         }
         let design = self.space.select(self.request.options.criterion)?;
         let mut out = vec![Vec::new(); self.placements()];
@@ -545,6 +603,11 @@ impl Prepared {
                 poses_rad: poses,
             });
         }
+        let point_error = self
+            .point_error
+            .as_ref()
+            .map(|pe| pe.summarise(req, &self.candidates, selection))
+            .transpose()?;
         let prediction = predict(
             &self.state,
             &configs,
@@ -567,8 +630,41 @@ impl Prepared {
                 swaps: d.swaps,
                 rounds: d.rounds,
             }),
+            point_error,
         })
     }
+}
+
+/// Whole-arm candidates of one placement: viewpoints reached by inverse kinematics.
+fn whole_arm_candidates(
+    req: &PlanRequest,
+    p: &PlacementRequest,
+    t_flange_sensor: &Iso3,
+    rng: &mut rand::rngs::StdRng,
+) -> Result<Vec<Vec<f64>>, PlanError> {
+    let ctx = ViewpointContext {
+        robot: &req.robot,
+        t_flange_sensor,
+        jig: &req.jig,
+        t_base_jig: &p.t_base_jig,
+        fov: &req.fov,
+        taught_rad: &p.taught_rad,
+        joint_min_rad: &req.joint_min_rad,
+        joint_max_rad: &req.joint_max_rad,
+        fov_margin_mm: req.options.fov_margin_mm,
+        string_margin: req.options.string_margin,
+    };
+    let max_draws = p.candidates.saturating_mul(req.options.draws_per_candidate);
+    let drawn = draw_viewpoints(
+        &ctx,
+        &ViewpointRanges::default(),
+        p.candidates,
+        p.add,
+        max_draws,
+        rng,
+    )
+    .map_err(|e| placement_error(p, e.to_string()))?;
+    Ok(drawn.into_iter().map(|v| v.joints_rad).collect())
 }
 
 /// Plans: candidates, selection, order, prediction.
@@ -600,6 +696,8 @@ mod tests {
             params: ParamId::SENSOR_ALL.to_vec(),
             options: PlanOptions::default(),
             identifiability: IdentifiabilityOptions::default(),
+            priors: PriorOptions::default(),
+            estimate_jig: false,
             placements: cell
                 .config
                 .placements
@@ -621,6 +719,7 @@ mod tests {
                         range_rad: [6.0f64, 6.0, 20.0].map(f64::to_radians).to_vec(),
                         candidates,
                         seed: 10 + i as u64,
+                        whole_arm: false,
                     }
                 })
                 .collect(),
@@ -722,6 +821,48 @@ mod tests {
         let mut req = request(&cell, 6, 20);
         req.placements[0].fixed_rad.clear();
         assert!(matches!(plan(&req), Err(PlanError::Placement { .. })));
+    }
+
+    /// `moved_joints = "all"` with the `scp-and-kinematics` objective: whole-arm candidates,
+    /// the selection minimising the predicted point error, whose curve falls with the poses,
+    /// and the campaign size that reaches a target the plan itself reached.
+    #[test]
+    fn whole_arm_plan_predicts_the_point_error_and_the_campaign_it_takes() {
+        let cell = SimCell::new(&SimConfig::default()).unwrap();
+        let mut req = request(&cell, 5, 40);
+        for p in &mut req.placements {
+            p.whole_arm = true;
+        }
+        req.options.objective = Objective::ScpAndKinematics;
+        let plan = plan(&req).unwrap();
+        let pe = plan.point_error.clone().expect("a point-error prediction");
+        assert_eq!(pe.workspace_poses, 3, "the taught poses");
+        assert!(pe.predicted_mm > 0.0 && pe.predicted_mm <= pe.scp_only_mm * (1.0 + 1e-9));
+        let last = pe.curve.last().unwrap();
+        assert_eq!((last.placements, last.poses_per_placement), (3, 6));
+        assert!((last.predicted_mm - pe.predicted_mm).abs() < 1e-9 * pe.predicted_mm);
+        let first_full = pe.curve.iter().find(|c| c.placements == 3).unwrap();
+        assert!(last.predicted_mm <= first_full.predicted_mm);
+        assert!(pe.needed.is_none(), "no target, no answer");
+        for (p, r) in plan.placements.iter().zip(&req.placements) {
+            assert_eq!(p.poses_rad.len(), 6);
+            assert_eq!(p.poses_rad[0], r.taught_rad);
+            // Whole-arm: some pose moves a base or shoulder joint.
+            assert!(p.poses_rad[1..]
+                .iter()
+                .any(|q| (q[0] - r.taught_rad[0]).abs() > 1e-3
+                    || (q[1] - r.taught_rad[1]).abs() > 1e-3));
+        }
+        req.options.target_point_error_mm = Some(last.predicted_mm);
+        let again = plan_again(&req);
+        let needed = again.needed.expect("the plan's own figure is reachable");
+        assert!(needed.predicted_mm <= last.predicted_mm);
+        req.options.target_point_error_mm = Some(-1.0);
+        assert!(matches!(super::plan(&req), Err(PlanError::Options(_))));
+    }
+
+    fn plan_again(req: &PlanRequest) -> PointErrorPlan {
+        plan(req).unwrap().point_error.unwrap()
     }
 
     #[test]

@@ -58,7 +58,7 @@ pub fn full_model(model: &PointErrorModel, estimate_jig_geometry: bool) -> Model
 }
 
 /// Greedy design. `fixed[p]`: configurations already measured at placement `p` (the taught
-/// pose); `candidates[p]`: its viewpoint candidates; `poses[p]`: total poses wanted there.
+/// pose); `candidates[p]`: its viewpoint candidates; `poses`: total poses wanted at each.
 pub fn design(
     model: &PointErrorModel,
     spec: &ModelSpec,
@@ -66,7 +66,19 @@ pub fn design(
     candidates: &[Vec<Vec<f64>>],
     poses: usize,
 ) -> Result<WholeArmDesign, PointErrorError> {
-    let np = fixed.len().min(candidates.len());
+    let totals = vec![poses; fixed.len()];
+    design_with_totals(model, spec, fixed, candidates, &totals)
+}
+
+/// [`design`] with its own total per placement (`totals[p]`, fixed poses counted).
+pub fn design_with_totals(
+    model: &PointErrorModel,
+    spec: &ModelSpec,
+    fixed: &[Vec<Vec<f64>>],
+    candidates: &[Vec<Vec<f64>>],
+    totals: &[usize],
+) -> Result<WholeArmDesign, PointErrorError> {
+    let np = fixed.len().min(candidates.len()).min(totals.len());
     let n = model.unknowns.len();
     // Which columns the spec estimates (jig poses of every placement in the design).
     let est: Vec<usize> = (0..n)
@@ -100,10 +112,13 @@ pub fn design(
         })
         .collect::<Result<_, _>>()?;
     let mut chosen: Vec<Vec<usize>> = vec![Vec::new(); np];
-    let rounds = poses.saturating_sub(fixed.iter().map(Vec::len).min().unwrap_or(0));
+    let rounds = (0..np)
+        .map(|p| totals[p].saturating_sub(fixed[p].len()))
+        .max()
+        .unwrap_or(0);
     for _ in 0..rounds {
         for p in 0..np {
-            if fixed[p].len() + chosen[p].len() >= poses {
+            if fixed[p].len() + chosen[p].len() >= totals[p] {
                 continue;
             }
             let c = invert(&info).ok_or(PointErrorError::Singular)?;
@@ -129,7 +144,20 @@ pub fn design(
             chosen[p].push(i);
         }
     }
-    // The curve: first `pp` placements, first `k` poses of each (fixed ones first).
+    let curve = curve(model, spec, fixed, candidates, &chosen)?;
+    Ok(WholeArmDesign { chosen, curve })
+}
+
+/// Predicted RMS point error for the first `p` placements with the first `k` poses each
+/// (fixed ones first, then `chosen[p]` in its order), `p = 1..`, `k = 1..`.
+pub fn curve(
+    model: &PointErrorModel,
+    spec: &ModelSpec,
+    fixed: &[Vec<Vec<f64>>],
+    candidates: &[Vec<Vec<f64>>],
+    chosen: &[Vec<usize>],
+) -> Result<Vec<CampaignSize>, PointErrorError> {
+    let np = fixed.len().min(candidates.len()).min(chosen.len());
     let mut curve = Vec::new();
     let max_k = (0..np)
         .map(|p| fixed[p].len() + chosen[p].len())
@@ -141,7 +169,7 @@ pub fn design(
             for p in 0..pp {
                 let seq: Vec<&Vec<f64>> = fixed[p]
                     .iter()
-                    .chain(chosen[p].iter().map(|&i| &candidates[p][i]))
+                    .chain(chosen[p].iter().filter_map(|&i| candidates[p].get(i)))
                     .collect();
                 configs.extend(seq.into_iter().take(k).map(|q| (p, q.clone())));
             }
@@ -158,7 +186,7 @@ pub fn design(
             });
         }
     }
-    Ok(WholeArmDesign { chosen, curve })
+    Ok(curve)
 }
 
 fn model_placements(model: &PointErrorModel) -> usize {

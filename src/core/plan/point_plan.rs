@@ -1,0 +1,154 @@
+//! The `scp-and-kinematics` objective inside the planner: the poses are chosen to minimise the
+//! predicted point error over the workspace the configuration names ([`super::point_error`],
+//! greedy as in [`super::whole_arm`]) of a MAP estimate of the SCP and every DH parameter (and
+//! the jig's holes when the jig is estimated), not a sum of variances of unlike parameters;
+//! and the plan says how many placements and poses reach `target_point_error_mm`.
+//!
+//! The workspace is a list of joint readings where the cell scans (`[plan]
+//! workspace_poses_deg`; absent: every placement's fixed poses, the taught ones) and points of
+//! the sheet measured at each (`workspace_points_yz_mm`; absent: three across the middle of the
+//! field of view at mid stand-off).
+
+use super::planner::PlanRequest;
+use super::point_error::{ModelSpec, PointErrorError, PointErrorModel, Workspace};
+use super::whole_arm::{curve, design_with_totals, full_model, CampaignSize};
+use crate::core::identify::ml::MlState;
+use crate::core::identify::ParamId;
+
+/// What a plan predicts for the point error, mm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointErrorPlan {
+    /// Configurations and sheet points per configuration of the workspace.
+    pub workspace_poses: usize,
+    pub workspace_points: usize,
+    /// Predicted RMS point error over the workspace after the best rigid alignment, the whole
+    /// plan, SCP and every DH parameter (MAP) identified.
+    pub predicted_mm: f64,
+    /// The same with only the SCP identified.
+    pub scp_only_mm: f64,
+    pub target_mm: Option<f64>,
+    /// The smallest campaign (fewest poses, then placements) of the curve predicted to reach
+    /// the target; `None` without a target or when the plan's size does not reach it.
+    pub needed: Option<CampaignSize>,
+    /// The first `p` placements with the first `k` poses each (fixed ones, then the chosen
+    /// ones in the order they were chosen).
+    pub curve: Vec<CampaignSize>,
+}
+
+/// The prediction model of a request, built once.
+#[derive(Debug, Clone)]
+pub struct PointErrorSetup {
+    model: PointErrorModel,
+    spec: ModelSpec,
+}
+
+fn radians(q: &[f64]) -> Vec<f64> {
+    q.iter().map(|v| v.to_radians()).collect()
+}
+
+/// The workspace of a request.
+fn workspace(req: &PlanRequest) -> Workspace {
+    let o = &req.options;
+    let configs_rad = if o.workspace_poses_deg.is_empty() {
+        req.placements
+            .iter()
+            .flat_map(|p| p.fixed_rad.iter().cloned())
+            .collect()
+    } else {
+        o.workspace_poses_deg.iter().map(|q| radians(q)).collect()
+    };
+    let points_in_sensor = if o.workspace_points_yz_mm.is_empty() {
+        let z = 0.5 * (req.fov.z_min_mm + req.fov.z_max_mm);
+        let y = 0.5 * req.fov.y_half_width_mm;
+        vec![[0.0, -y, z], [0.0, 0.0, z], [0.0, y, z]]
+    } else {
+        o.workspace_points_yz_mm
+            .iter()
+            .map(|[y, z]| [0.0, *y, *z])
+            .collect()
+    };
+    Workspace {
+        configs_rad,
+        points_in_sensor,
+    }
+}
+
+fn fixed_of(req: &PlanRequest) -> Vec<Vec<Vec<f64>>> {
+    req.placements.iter().map(|p| p.fixed_rad.clone()).collect()
+}
+
+impl PointErrorSetup {
+    /// `state`: the nominal robot, SCP and jig, and the placements' jig poses.
+    pub fn new(
+        req: &PlanRequest,
+        state: &MlState,
+        names: &[String],
+    ) -> Result<PointErrorSetup, PointErrorError> {
+        let model = PointErrorModel::new(state, names, req.noise, &req.priors, &workspace(req))?;
+        let spec = full_model(&model, req.estimate_jig);
+        Ok(PointErrorSetup { model, spec })
+    }
+
+    /// The chosen candidates per placement (indices into `candidates[p]`, in the order chosen).
+    pub fn select(
+        &self,
+        req: &PlanRequest,
+        candidates: &[Vec<Vec<f64>>],
+    ) -> Result<Vec<Vec<usize>>, PointErrorError> {
+        let totals: Vec<usize> = req
+            .placements
+            .iter()
+            .map(|p| p.fixed_rad.len() + p.add)
+            .collect();
+        Ok(
+            design_with_totals(&self.model, &self.spec, &fixed_of(req), candidates, &totals)?
+                .chosen,
+        )
+    }
+
+    /// The prediction of a selection.
+    pub fn summarise(
+        &self,
+        req: &PlanRequest,
+        candidates: &[Vec<Vec<f64>>],
+        selection: &[Vec<usize>],
+    ) -> Result<PointErrorPlan, PointErrorError> {
+        let fixed = fixed_of(req);
+        let mut configs = Vec::new();
+        for (p, f) in fixed.iter().enumerate() {
+            configs.extend(f.iter().map(|q| (p, q.clone())));
+            if let (Some(s), Some(c)) = (selection.get(p), candidates.get(p)) {
+                configs.extend(s.iter().filter_map(|&i| c.get(i)).map(|q| (p, q.clone())));
+            }
+        }
+        let a = self.model.information(&configs)?;
+        let used = vec![true; fixed.len()];
+        let predicted_mm = self.model.predicted_rms_mm(&a, &self.spec, &used)?;
+        let scp_only = ModelSpec {
+            params: ParamId::SENSOR_ALL.to_vec(),
+            estimate_jig_geometry: self.spec.estimate_jig_geometry,
+        };
+        let scp_only_mm = self.model.predicted_rms_mm(&a, &scp_only, &used)?;
+        let mut padded: Vec<Vec<usize>> = selection.to_vec();
+        padded.resize(fixed.len(), Vec::new());
+        let curve = curve(&self.model, &self.spec, &fixed, candidates, &padded)?;
+        let target_mm = req.options.target_point_error_mm;
+        let needed = target_mm.and_then(|t| {
+            curve
+                .iter()
+                .filter(|c| c.predicted_mm <= t)
+                .min_by_key(|c| (c.placements * c.poses_per_placement, c.placements))
+                .copied()
+        });
+        let w = workspace(req);
+        Ok(PointErrorPlan {
+            workspace_poses: w.configs_rad.len(),
+            workspace_points: w.points_in_sensor.len(),
+            predicted_mm,
+            scp_only_mm,
+            target_mm,
+            needed,
+            curve,
+        })
+    }
+}
