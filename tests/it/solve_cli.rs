@@ -200,7 +200,7 @@ fn other_bad_inputs_and_usage_errors() {
 /// why; `--acceptance` reads the `[acceptance]` table of a configuration file.
 #[test]
 fn the_verdict_is_printed_and_strict_exits_3_on_fail() {
-    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let cell = testkit::standard_cell();
     let data = cell.seeded_dataset().unwrap();
     let file = write_temp(to_json_string(&data).unwrap().as_bytes());
     let path = file.path().to_str().unwrap();
