@@ -306,7 +306,16 @@ fn dataset_text(daemon: &LiveDaemon, outcome: &Outcome) -> String {
         .join("state/campaigns")
         .join(&outcome.campaign)
         .join("dataset.json");
-    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    // Everything but the host's receive time of each profile, which differs run to run.
+    let mut dataset: serde_json::Value = serde_json::from_str(&text).expect("dataset JSON");
+    for sample in dataset["samples"].as_array_mut().expect("samples") {
+        sample
+            .as_object_mut()
+            .expect("a sample")
+            .remove("timestamp");
+    }
+    serde_json::to_string_pretty(&dataset).expect("JSON")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

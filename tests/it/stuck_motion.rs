@@ -19,7 +19,9 @@ const HOLD: Duration = Duration::from_millis(500);
 
 fn test_config(cell: &MockCell, dir: &Path) -> RawConfig {
     let mut raw = config(cell, dir, RobotLink::Tcp);
-    raw.links.robot.settle.deadline_ms = 600;
+    // Short, so a motion that never settles fails soon; long enough for an ordinary move on a
+    // loaded CI machine (600 ms was not, once).
+    raw.links.robot.settle.deadline_ms = 2000;
     raw
 }
 

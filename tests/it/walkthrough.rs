@@ -56,6 +56,15 @@ fn wait_for_port(addr: &str, what: &str) {
     }
 }
 
+/// Reads a pipe to its end on a thread of its own.
+fn drain(mut pipe: impl Read + Send + 'static) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        let _ = pipe.read_to_end(&mut bytes);
+        String::from_utf8_lossy(&bytes).into_owned()
+    })
+}
+
 /// Runs one foreground line with a generous bound; returns its stdout.
 fn run_line(dir: &Path, program: &str, args: &[String], line: &str) -> String {
     let mut child = Command::new(program)
@@ -66,6 +75,10 @@ fn run_line(dir: &Path, program: &str, args: &[String], line: &str) -> String {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("{line}: {e}"));
+    // Read both pipes while the child runs: a child whose output outgrows the pipe buffer
+    // would otherwise block, and the line look like a hang.
+    let stdout = drain(child.stdout.take().unwrap());
+    let stderr = drain(child.stderr.take().unwrap());
     let deadline = Instant::now() + Duration::from_secs(240);
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -78,19 +91,8 @@ fn run_line(dir: &Path, program: &str, args: &[String], line: &str) -> String {
         }
         std::thread::sleep(Duration::from_millis(50));
     };
-    let (mut stdout, mut stderr) = (String::new(), String::new());
-    child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut stdout)
-        .unwrap();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
+    let stdout = stdout.join().expect("stdout reader");
+    let stderr = stderr.join().expect("stderr reader");
     assert!(
         status.success(),
         "{line}: {status}\nstdout:\n{stdout}\nstderr:\n{stderr}"
@@ -154,9 +156,11 @@ fn the_readme_walkthrough_runs() {
             Some("mock-cell") => {
                 // Its one JSON line comes once cell.toml is written.
                 let mut first = String::new();
-                BufReader::new(child.stdout.take().unwrap())
-                    .read_line(&mut first)
-                    .unwrap();
+                let mut stdout = BufReader::new(child.stdout.take().unwrap());
+                stdout.read_line(&mut first).unwrap();
+                // Keep both pipes drained for as long as it runs (a full pipe blocks it).
+                drain(stdout);
+                drain(child.stderr.take().unwrap());
                 let endpoints: serde_json::Value = serde_json::from_str(&first)
                     .unwrap_or_else(|e| panic!("{line}: {e}: {first:?}"));
                 assert!(endpoints["config"].is_string(), "{first}");
@@ -174,10 +178,14 @@ fn the_readme_walkthrough_runs() {
                 // The start line on stderr (read in the background; checked at the end).
                 let stderr = child.stderr.take().unwrap();
                 let (tx, rx) = std::sync::mpsc::channel();
+                drain(child.stdout.take().unwrap());
                 std::thread::spawn(move || {
                     let mut first = String::new();
-                    let _ = BufReader::new(stderr).read_line(&mut first);
+                    let mut stderr = BufReader::new(stderr);
+                    let _ = stderr.read_line(&mut first);
                     let _ = tx.send(first);
+                    // Then the rest of its log, so that a full pipe never blocks it.
+                    let _ = std::io::copy(&mut stderr, &mut std::io::sink());
                 });
                 servers.0.push(child);
                 let first = rx
