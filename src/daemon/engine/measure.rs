@@ -149,6 +149,13 @@ pub fn gate(
     Ok((SamplePose::from(&est), labelled))
 }
 
+/// Where a measured pose goes: the store (through the blocking pool) and the event stream.
+#[derive(Clone, Copy)]
+pub struct Outputs<'a> {
+    pub persist: &'a Persist,
+    pub events: &'a broadcast::Sender<Event>,
+}
+
 /// Measures pose `k` of the current placement: retakes up to the configured count (each one
 /// announced with an `Event::Retake` and logged), then skips or pauses (see [`gate_failure`]). Refuses to move unless the controller's state has just
 /// been read and allows motion.
@@ -156,12 +163,12 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
     devices: &mut Devices<R, S>,
     health: &mut Health,
     settings: &Settings,
-    persist: &Persist,
-    events: &broadcast::Sender<Event>,
+    out: Outputs<'_>,
     cur: &mut Current,
     own: &mut Option<Outstanding>,
     k: usize,
 ) -> Result<Next, StepError> {
+    let Outputs { persist, events } = out;
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();

@@ -18,7 +18,9 @@
 //! - every target passes the configured joint limits and speed cap in the robot client before
 //!   it reaches the wire.
 //!
-//! Where each concern lives: this file, the loop and the racing of work against commands;
+//! Where each concern lives: this file, the loop; `race`, the racing of a step against the
+//! operator's commands and the identification on a blocking thread; `dataset`, the campaign's
+//! dataset as the engine builds it;
 //! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
 //! `preflight`, the checks before motion and the planning glue; `predict`, the
 //! prediction again from each placement's measured jig pose (listed poses); `measure`, a pose's
@@ -31,6 +33,7 @@ mod check;
 pub use check::ambiguity_warning;
 mod commands;
 mod current;
+mod dataset;
 pub mod error;
 pub mod health;
 mod measure;
@@ -38,28 +41,27 @@ pub mod motion;
 pub mod persist;
 mod predict;
 mod preflight;
+mod race;
 #[cfg(test)]
 mod tests;
 mod verify;
 
 use self::current::Current;
-use self::error::StepError;
 use self::health::{DeviceHealth, Health};
 use self::motion::{Outstanding, StopReport, STOP_RETRY_WINDOW};
 use self::persist::Persist;
+use self::race::{identify_job, race, Passive, Raced};
 use super::api::{Command, EngineError, Event, Phase, Prediction, Reply, Status, StopDelivery};
 use super::config::Settings;
 use super::handle::{EngineInbox, Request};
-use super::store::{CampaignRecord, ResultFile, Store, StoreError};
-use crate::core::data::CalibrationData;
+use super::store::{ResultFile, Store, StoreError};
 use crate::devices::robot::RobotController;
 use crate::devices::sensor::LineSensor;
-use crate::format::dataset::{Dataset, NoiseFigures};
+use crate::format::dataset::Dataset;
 use std::future::Future;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::mpsc;
 
 /// The devices the engine drives.
 pub struct Devices<R, S> {
@@ -173,49 +175,6 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
         }
         Ok(engine)
-    }
-
-    /// A campaign's dataset before its first sample. It states the configured noise figures
-    /// (and priors, when the estimator uses them), so an offline `scpcal solve` of the file
-    /// weights as the daemon did.
-    fn empty_dataset(&self, record: &CampaignRecord) -> Dataset {
-        let s = &self.settings;
-        let mut dataset = Dataset::new(CalibrationData {
-            robot_nominal: s.robot_nominal.clone(),
-            jig: s.jig.clone(),
-            t_flange_sensor_nominal: s.t_flange_sensor_nominal,
-            placements: record.plan.iter().map(|p| p.name.clone()).collect(),
-            samples: Vec::new(),
-        });
-        dataset.extras.noise = Some(NoiseFigures {
-            sensor_sigma_mm: s.noise.sensor_sigma_mm,
-            joint_sigma_deg: s.noise.joint_sigma_deg,
-        });
-        dataset.extras.priors = s.priors.clone();
-        dataset
-    }
-
-    /// A dataset read back from disk, its placements those of the campaign's plan (the file
-    /// lists only the placements that have samples; the campaign goes on to the others).
-    fn with_plan_placements(&self, read: Dataset, record: &CampaignRecord) -> Dataset {
-        let mut full = self.empty_dataset(record);
-        let names = read.data.placements;
-        let extras = read.extras.samples;
-        for (i, mut sample) in read.data.samples.into_iter().enumerate() {
-            let name = names.get(sample.placement);
-            if let Some(p) = name.and_then(|n| full.data.placements.iter().position(|q| q == n)) {
-                sample.placement = p;
-                full.data.samples.push(sample);
-                // The extras stay paired with their sample.
-                full.extras
-                    .samples
-                    .push(extras.get(i).cloned().unwrap_or_default());
-            }
-        }
-        if read.extras.noise.is_some() {
-            full.extras.noise = read.extras.noise;
-        }
-        full
     }
 
     /// The counter the engine's loop bumps while it is alive.
@@ -384,8 +343,10 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         &mut self.devices,
                         health,
                         &settings,
-                        persist,
-                        &inbox.events,
+                        measure::Outputs {
+                            persist,
+                            events: &inbox.events,
+                        },
                         cur,
                         own,
                         k,
@@ -555,21 +516,6 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     }
 }
 
-/// What the engine can answer while a unit of work runs.
-struct Passive<'a> {
-    store: &'a Store,
-    heartbeat: &'a AtomicU64,
-    status: Status,
-}
-
-enum Raced<T> {
-    Done(T),
-    Abort(Request),
-    /// `stop`: like abort, the step is dropped, but the campaign is paused rather than ended.
-    Stop(Request),
-    Closed,
-}
-
 /// A STOP's outcome as the operator's reply states it.
 fn delivery(stop: &StopReport) -> StopDelivery {
     StopDelivery {
@@ -578,65 +524,4 @@ fn delivery(stop: &StopReport) -> StopDelivery {
         first_stop_error: stop.first_error.clone(),
         stop_error: stop.outcome.as_ref().err().map(|e| e.to_string()),
     }
-}
-
-/// Runs `fut` while answering commands that do not need the devices. `abort` cancels it
-/// (the future is dropped before this returns, so the caller can send STOP at once).
-async fn race<T>(
-    fut: impl Future<Output = T>,
-    commands: &mut mpsc::Receiver<Request>,
-    passive: &Passive<'_>,
-) -> Raced<T> {
-    tokio::pin!(fut);
-    let mut beat = tokio::time::interval(HEARTBEAT);
-    loop {
-        tokio::select! {
-            biased;
-            _ = beat.tick() => { passive.heartbeat.fetch_add(1, Ordering::Relaxed); }
-            req = commands.recv() => match req {
-                None => return Raced::Closed,
-                Some(req) if matches!(req.command, Command::Abort) => return Raced::Abort(req),
-                Some(req) if matches!(req.command, Command::Stop) => return Raced::Stop(req),
-                Some(req) => {
-                    let answer = match &req.command {
-                        Command::Status => Ok(Reply::Status(passive.status.clone())),
-                        Command::Result { campaign } => {
-                            commands::passive_result(passive.store, campaign.clone(), None)
-                        }
-                        Command::History => commands::passive_history(passive.store),
-                        other => Err(EngineError::WrongPhase(format!(
-                            "`{}` is not possible while the campaign is busy (abort first)",
-                            other.name()
-                        ))),
-                    };
-                    let _ = req.reply.send(answer);
-                }
-            },
-            out = &mut fut => return Raced::Done(out),
-        }
-    }
-}
-
-/// The identification on a blocking thread, on the campaign's samples in memory and the jig
-/// poses the gate found. Dropping the returned future (abort) abandons the result; the thread
-/// finishes its few milliseconds of arithmetic and is discarded.
-async fn identify_job(
-    settings: Arc<Settings>,
-    dataset_label: String,
-    cur: &Current,
-) -> Result<Next, StepError> {
-    let (campaign, dataset, mut poses) = (
-        cur.record.id.clone(),
-        cur.dataset.clone(),
-        cur.poses.clone(),
-    );
-    poses.resize(dataset.data.samples.len(), None);
-    let job = tokio::task::spawn_blocking(move || {
-        super::identify::identify(&settings, &campaign, &dataset_label, &dataset, &poses)
-    });
-    Ok(match job.await {
-        Ok(Ok(result)) => Next::Identified(Box::new(result)),
-        Ok(Err(reason)) => Next::Phase(Phase::Failed, Some(format!("identification: {reason}"))),
-        Err(e) => Next::Phase(Phase::Failed, Some(format!("identification crashed: {e}"))),
-    })
 }

@@ -1,0 +1,93 @@
+//! Racing a unit of work against the operator's commands: while a step runs (a pose, a
+//! preflight, the identification), `status`, `result` and `history` are answered from what
+//! the engine already knows, `abort` and `stop` cancel the step, anything else is refused as
+//! busy. And the identification itself, on a blocking thread.
+
+use super::commands;
+use super::current::Current;
+use super::error::StepError;
+use super::{Next, HEARTBEAT};
+use crate::daemon::api::{Command, EngineError, Phase, Reply, Status};
+use crate::daemon::config::Settings;
+use crate::daemon::handle::Request;
+use crate::daemon::store::Store;
+use std::future::Future;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use tokio::sync::mpsc;
+
+/// What the engine can answer while a unit of work runs.
+pub(super) struct Passive<'a> {
+    pub(super) store: &'a Store,
+    pub(super) heartbeat: &'a AtomicU64,
+    pub(super) status: Status,
+}
+
+pub(super) enum Raced<T> {
+    Done(T),
+    Abort(Request),
+    /// `stop`: like abort, the step is dropped, but the campaign is paused rather than ended.
+    Stop(Request),
+    Closed,
+}
+
+/// Runs `fut` while answering commands that do not need the devices. `abort` cancels it
+/// (the future is dropped before this returns, so the caller can send STOP at once).
+pub(super) async fn race<T>(
+    fut: impl Future<Output = T>,
+    commands: &mut mpsc::Receiver<Request>,
+    passive: &Passive<'_>,
+) -> Raced<T> {
+    tokio::pin!(fut);
+    let mut beat = tokio::time::interval(HEARTBEAT);
+    loop {
+        tokio::select! {
+            biased;
+            _ = beat.tick() => { passive.heartbeat.fetch_add(1, Ordering::Relaxed); }
+            req = commands.recv() => match req {
+                None => return Raced::Closed,
+                Some(req) if matches!(req.command, Command::Abort) => return Raced::Abort(req),
+                Some(req) if matches!(req.command, Command::Stop) => return Raced::Stop(req),
+                Some(req) => {
+                    let answer = match &req.command {
+                        Command::Status => Ok(Reply::Status(passive.status.clone())),
+                        Command::Result { campaign } => {
+                            commands::passive_result(passive.store, campaign.clone(), None)
+                        }
+                        Command::History => commands::passive_history(passive.store),
+                        other => Err(EngineError::WrongPhase(format!(
+                            "`{}` is not possible while the campaign is busy (abort first)",
+                            other.name()
+                        ))),
+                    };
+                    let _ = req.reply.send(answer);
+                }
+            },
+            out = &mut fut => return Raced::Done(out),
+        }
+    }
+}
+
+/// The identification on a blocking thread, on the campaign's samples in memory and the jig
+/// poses the gate found. Dropping the returned future (abort) abandons the result; the thread
+/// finishes its few milliseconds of arithmetic and is discarded.
+pub(super) async fn identify_job(
+    settings: Arc<Settings>,
+    dataset_label: String,
+    cur: &Current,
+) -> Result<Next, StepError> {
+    let (campaign, dataset, mut poses) = (
+        cur.record.id.clone(),
+        cur.dataset.clone(),
+        cur.poses.clone(),
+    );
+    poses.resize(dataset.data.samples.len(), None);
+    let job = tokio::task::spawn_blocking(move || {
+        crate::daemon::identify::identify(&settings, &campaign, &dataset_label, &dataset, &poses)
+    });
+    Ok(match job.await {
+        Ok(Ok(result)) => Next::Identified(Box::new(result)),
+        Ok(Err(reason)) => Next::Phase(Phase::Failed, Some(format!("identification: {reason}"))),
+        Err(e) => Next::Phase(Phase::Failed, Some(format!("identification crashed: {e}"))),
+    })
+}
