@@ -160,6 +160,13 @@ async fn a_jog_is_not_stopped_behind_the_operators_back_and_stop_pauses_without_
 
     control.call(Command::Resume).await.expect("resume");
     events.samples(1).await;
+    // `stop` must find the step in the second MOVE's settle wait. Sent at once on the sample
+    // event, it could reach a loaded engine before that MOVE went out; then the resumed
+    // campaign's first MOVE was the second one and never settled (seen twice in full runs).
+    crate::daemon_harness::until("the second MOVE", || {
+        cell.robot.counters().moves_received >= 2
+    })
+    .await;
     let reply = control.call(Command::Stop).await.expect("stop");
     assert_eq!(reply["stop_sent"], true, "{reply}");
     assert_eq!(reply["campaign_paused"], true, "{reply}");
