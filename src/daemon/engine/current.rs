@@ -23,6 +23,15 @@ pub struct Current {
 }
 
 impl Current {
+    /// Every placement's planned poses, joints in degrees, as the planner takes them.
+    pub fn planned_poses_deg(&self) -> Vec<Vec<Vec<f64>>> {
+        self.record
+            .plan
+            .iter()
+            .map(|p| p.poses_deg.clone())
+            .collect()
+    }
+
     pub fn new(record: CampaignRecord, dataset: Dataset) -> Self {
         let poses = vec![None; dataset.data.samples.len()];
         Current {

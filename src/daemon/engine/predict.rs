@@ -28,12 +28,7 @@ pub async fn predict_from_measured(
         return Ok(Next::Stay);
     };
     let name = cur.record.name.clone();
-    let poses: Vec<Vec<Vec<f64>>> = cur
-        .record
-        .plan
-        .iter()
-        .map(|p| p.poses_deg.clone())
-        .collect();
+    let poses = cur.planned_poses_deg();
     let data = cur.dataset.data.clone();
     let s = settings.clone();
     let stage = format!("after {first}");

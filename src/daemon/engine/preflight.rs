@@ -103,12 +103,7 @@ async fn preflight_plan(
     cur: &mut Current,
 ) -> Result<Option<String>, StepError> {
     let name = cur.record.name.clone();
-    let poses: Vec<Vec<Vec<f64>>> = cur
-        .record
-        .plan
-        .iter()
-        .map(|p| p.poses_deg.clone())
-        .collect();
+    let poses = cur.planned_poses_deg();
     let s = settings.clone();
     // Placements measured before a pause or restart are predicted where they were measured.
     let data = cur.dataset.data.clone();
@@ -146,12 +141,7 @@ pub async fn plan_placement(
 ) -> Result<Next, StepError> {
     let p = cur.record.placement;
     let name = cur.record.name.clone();
-    let poses: Vec<Vec<Vec<f64>>> = cur
-        .record
-        .plan
-        .iter()
-        .map(|p| p.poses_deg.clone())
-        .collect();
+    let poses = cur.planned_poses_deg();
     let data = cur.dataset.data.clone();
     let s = settings.clone();
     let job = tokio::task::spawn_blocking(move || {
