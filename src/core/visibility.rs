@@ -74,6 +74,19 @@ pub fn face_tilts_deg(points: &FivePoints, side_mm: f64) -> [f64; 2] {
     })
 }
 
+/// Whether a view lies in the ambiguous region: the sheet within [`MIN_FACE_TILT_DEG`] of
+/// square to the strings on *both* front faces (one tilted face is enough for the gate to tell
+/// the pose's sign). The planners keep their candidates out of it; `scpcal ctl check` warns.
+pub fn square_on_both_faces(tilts_deg: [f64; 2]) -> bool {
+    tilts_deg[0] < MIN_FACE_TILT_DEG && tilts_deg[1] < MIN_FACE_TILT_DEG
+}
+
+/// [`square_on_both_faces`] for predicted crossings (`side_mm`: the jig's side).
+pub fn crossings_square_on_both_faces(crossings: &[Crossing; 5], side_mm: f64) -> bool {
+    let points: FivePoints = std::array::from_fn(|i| crossings[i].yz_sensor);
+    square_on_both_faces(face_tilts_deg(&points, side_mm))
+}
+
 /// What the quality gate makes of a view under sensor noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NoiseRisk {

@@ -7,7 +7,7 @@ use super::measure::{extract, gate};
 use super::Engine;
 use crate::core::five_point::FivePointError;
 use crate::core::pose::Pose6;
-use crate::core::visibility::{face_tilts_deg, MIN_FACE_TILT_DEG};
+use crate::core::visibility::{face_tilts_deg, square_on_both_faces, MIN_FACE_TILT_DEG};
 use crate::daemon::api::{CheckReport, ControllerIdentity, EngineError, Reply};
 use crate::daemon::engine::error::GateRefusal;
 use crate::daemon::engine::health::state_problem;
@@ -41,7 +41,7 @@ fn state_words(s: &ControllerState) -> String {
 /// (`core::visibility`): the gate may find it ambiguous under noise, so a campaign taught
 /// there pauses on its first pose now and then.
 pub fn ambiguity_warning(tilts_deg: [f64; 2]) -> Option<String> {
-    (tilts_deg[0] < MIN_FACE_TILT_DEG && tilts_deg[1] < MIN_FACE_TILT_DEG).then(|| {
+    square_on_both_faces(tilts_deg).then(|| {
         format!(
             "the sheet is within {MIN_FACE_TILT_DEG} degrees of square to the strings on both front \
              faces (tilts {:.1} and {:.1} degrees): such a view is ambiguous under sensor noise; \
