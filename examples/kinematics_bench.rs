@@ -9,13 +9,21 @@
 //! workspace. The validation points are five points of the sheet at 20 whole-arm scan poses
 //! per validation place, without measurement noise (the figure is the calibration's error).
 //!
-//! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N)
+//! Planned as the daemon plans: whole-arm viewpoints (the default `ViewpointRanges`, 400
+//! candidates per placement) around where the jig is believed to stand (its pose measured at
+//! the taught pose, carried by the nominal robot and SCP); measured as a campaign measures: a
+//! pose the true sensor cannot see is lost, one the quality gate refuses is retaken twice and
+//! then skipped (the counts are printed).
+//!
+//! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N);
+//! `-- --decompose N --repeats R`: the planned campaign's prediction against R noise draws.
 
 use nalgebra::Point3;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use scpcal::core::align::rigid_aligned_rms;
 use scpcal::core::data::{CalibrationData, Sample};
+use scpcal::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
 use scpcal::core::identify::ml::{self, MlOptions, MlState};
 use scpcal::core::identify::prior::PriorOptions;
 use scpcal::core::identify::selection::{default_candidates, select_kinematics};
@@ -29,7 +37,11 @@ use scpcal::core::robot::{DhJointDeg, RobotModel};
 use scpcal::core::sim::{PlacementConfig, SimCell, SimConfig};
 
 const CALIBRATION: usize = 6;
+/// Whole-arm viewpoint candidates drawn per calibration placement for the design.
+const CANDIDATES: usize = 400;
 const VALIDATION_POSES: usize = 20;
+/// Retakes of a pose the quality gate refuses before a campaign skips it (`[campaign] retakes`).
+const RETAKES: usize = 2;
 const JIG_SIGMA_MM: f64 = 0.05;
 /// A kinematic model must predict the held-out placements this much better than SCP only.
 const MIN_GAIN: f64 = scpcal::core::identify::selection::DEFAULT_MIN_RELATIVE_GAIN;
@@ -124,40 +136,67 @@ struct Bench {
     points_in_sensor: Vec<Point3<f64>>,
 }
 
+/// Where the cell scans: the validation places' poses are drawn from these ranges (the
+/// narrower viewpoint ranges of the first whole-arm planner, kept fixed so that the measure
+/// does not move when the calibration's viewpoint defaults do).
+fn scan_ranges() -> ViewpointRanges {
+    ViewpointRanges {
+        standoff_mm: None,
+        height_fraction: [0.25, 0.75],
+        lateral_mm: 20.0,
+        tilt_deg: 20.0,
+        roll_deg: 20.0,
+        yaw_deg: 25.0,
+        ..ViewpointRanges::default()
+    }
+}
+
+/// Where the planner believes placement `p`'s jig stands, as the daemon does: the jig's pose
+/// measured in the sensor frame at the taught pose, carried into the base by the NOMINAL robot
+/// and SCP (`engine/predict.rs`). It is off the truth by what the calibration is for, so the
+/// taught view itself is predicted exactly and the views around it less so.
+fn assumed_t_base_jig(cell: &SimCell, p: usize) -> Iso3 {
+    let pl = &cell.truth.placements[p];
+    let t_base_sensor = cell
+        .robot_nominal
+        .t_base_flange(&pl.taught_joints_rad)
+        .expect("taught joints fit the robot")
+        * cell.t_flange_sensor_nominal.to_isometry();
+    t_base_sensor
+        * cell.config.placements[p]
+            .t_sensor_jig_at_taught
+            .to_isometry()
+}
+
 fn viewpoints(
     cell: &SimCell,
     p: usize,
     count: usize,
     seed: u64,
     limits: &(Vec<f64>, Vec<f64>),
+    ranges: &ViewpointRanges,
 ) -> Vec<Vec<f64>> {
     let t_flange_sensor = cell.t_flange_sensor_nominal.to_isometry();
     let pl = &cell.truth.placements[p];
+    let t_base_jig = assumed_t_base_jig(cell, p);
     let ctx = ViewpointContext {
         robot: &cell.robot_nominal,
         t_flange_sensor: &t_flange_sensor,
         jig: &cell.jig_nominal,
-        t_base_jig: &pl.t_base_jig,
+        t_base_jig: &t_base_jig,
         fov: &cell.fov,
         taught_rad: &pl.taught_joints_rad,
         joint_min_rad: &limits.0,
         joint_max_rad: &limits.1,
-        fov_margin_mm: 5.0,
-        string_margin: 0.05,
+        gate: &FivePointTolerances::default(),
+        sensor_sigma_mm: cell.config.sensor_sigma_mm,
     };
     let mut rng = StdRng::seed_from_u64(seed);
-    draw_viewpoints(
-        &ctx,
-        &ViewpointRanges::default(),
-        count,
-        1,
-        50 * count,
-        &mut rng,
-    )
-    .expect("viewpoints around the jig")
-    .into_iter()
-    .map(|v| v.joints_rad)
-    .collect()
+    draw_viewpoints(&ctx, ranges, count, 1, 50 * count, &mut rng)
+        .expect("viewpoints around the jig")
+        .into_iter()
+        .map(|v| v.joints_rad)
+        .collect()
 }
 
 impl Bench {
@@ -169,7 +208,16 @@ impl Bench {
         let cell = cell_with(seed, sources);
         let limits = (vec![-170f64.to_radians(); 6], vec![170f64.to_radians(); 6]);
         let candidates = (0..CALIBRATION)
-            .map(|p| viewpoints(&cell, p, 60, seed * 100 + p as u64, &limits))
+            .map(|p| {
+                viewpoints(
+                    &cell,
+                    p,
+                    CANDIDATES,
+                    seed * 100 + p as u64,
+                    &limits,
+                    &ViewpointRanges::default(),
+                )
+            })
             .collect();
         let validation = (CALIBRATION..CALIBRATION + 3)
             .flat_map(|p| {
@@ -179,6 +227,7 @@ impl Bench {
                     VALIDATION_POSES,
                     seed * 100 + 50 + p as u64,
                     &limits,
+                    &scan_ranges(),
                 )
             })
             .collect();
@@ -200,22 +249,51 @@ impl Bench {
         }
     }
 
-    /// Measures configurations (actual joints) per calibration placement with noise; poses the
-    /// true sensor cannot use (a string out of view) are skipped as a real campaign would.
+    /// Measures configurations (actual joints) per calibration placement with noise, as a
+    /// campaign would: a pose the true sensor cannot use (a string out of view) is lost; one
+    /// whose points the quality gate refuses (the jig's pose from five points, labelling
+    /// unknown, default tolerances) is measured again up to [`RETAKES`] times, then skipped.
     fn dataset(&self, poses: &[Vec<Vec<f64>>], seed: u64) -> CalibrationData {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut samples = Vec::new();
+        let (mut unseen, mut retakes, mut skipped, mut total) = (0, 0, 0, 0);
+        let tolerances = FivePointTolerances::default();
         for (p, qs) in poses.iter().enumerate() {
             for (k, q) in qs.iter().enumerate() {
-                if let Some(points) = self.cell.measure(p, q, &mut rng) {
-                    samples.push(Sample {
+                total += 1;
+                let mut accepted = None;
+                for attempt in 0..=RETAKES {
+                    let Some(points) = self.cell.measure(p, q, &mut rng) else {
+                        break;
+                    };
+                    retakes += usize::from(attempt > 0);
+                    let gate = jig_pose_from_five_points(
+                        &self.cell.jig_nominal,
+                        &points,
+                        Labelling::Unknown,
+                        &tolerances,
+                    );
+                    if gate.is_ok() {
+                        accepted = Some(points);
+                        break;
+                    }
+                }
+                match accepted {
+                    Some(points) => samples.push(Sample {
                         id: format!("{}-{:02}", self.cell.truth.placements[p].name, k + 1),
                         placement: p,
                         joints_rad: self.cell.read_joints(q, &mut rng),
                         points,
-                    });
+                    }),
+                    None if self.cell.true_crossings(p, q).is_none() => unseen += 1,
+                    None => skipped += 1,
                 }
             }
+        }
+        if unseen + retakes + skipped > 0 {
+            println!(
+                "  of {total} poses: {unseen} not seen by the true sensor, {retakes} retakes, {skipped} skipped after {RETAKES} retakes"
+            );
         }
         CalibrationData {
             robot_nominal: self.cell.robot_nominal.clone(),
@@ -280,9 +358,8 @@ impl Bench {
             self.cell.robot_nominal.clone(),
             self.cell.t_flange_sensor_nominal,
             self.cell.jig_nominal.clone(),
-            self.cell.truth.placements[..placements]
-                .iter()
-                .map(|p| p.t_base_jig)
+            (0..placements)
+                .map(|p| assumed_t_base_jig(&self.cell, p))
                 .collect::<Vec<Iso3>>(),
         )
     }
@@ -621,7 +698,7 @@ fn main() {
         }
 
         // As the number of poses grows: random whole-arm viewpoints, 6 placements.
-        print!("growth, random whole-arm 6 x k, MAP all DH + jig (measured/predicted mm):");
+        println!("growth, random whole-arm 6 x k, MAP all DH + jig (measured/predicted mm):");
         for k in [5usize, 10, 15, 25, 40] {
             let poses: Vec<Vec<Vec<f64>>> = (0..CALIBRATION)
                 .map(|p| {
@@ -639,9 +716,8 @@ fn main() {
                 .collect();
             let a = model.information(&configs).expect("information");
             let pred = model.predicted_rms_mm(&a, &spec, &used).unwrap_or(f64::NAN);
-            print!("  k={k}: {measured:.3}/{pred:.3}");
+            println!("  k={k}: {measured:.3}/{pred:.3}");
         }
-        println!();
     }
     let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
     let m = rms(&planned_measured);

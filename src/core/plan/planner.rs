@@ -24,6 +24,7 @@ use super::point_error::PointErrorError;
 use super::point_plan::{PointErrorPlan, PointErrorSetup};
 use super::predict::{predict, unknowns_for, PlanPrediction, PredictError};
 use super::viewpoints::{draw_viewpoints, ViewpointContext, ViewpointRanges};
+use crate::core::five_point::FivePointTolerances;
 use crate::core::fov::SensorFov;
 use crate::core::identify::ml::{
     whitened_jacobian, HeldParam, MlError, MlState, NoiseModel, Unknown,
@@ -651,8 +652,8 @@ fn whole_arm_candidates(
         taught_rad: &p.taught_rad,
         joint_min_rad: &req.joint_min_rad,
         joint_max_rad: &req.joint_max_rad,
-        fov_margin_mm: req.options.fov_margin_mm,
-        string_margin: req.options.string_margin,
+        gate: &FivePointTolerances::default(),
+        sensor_sigma_mm: req.noise.sensor_sigma_mm,
     };
     let max_draws = p.candidates.saturating_mul(req.options.draws_per_candidate);
     let drawn = draw_viewpoints(

@@ -279,8 +279,8 @@ mod tests {
                     taught_rad: &pl.taught_joints_rad,
                     joint_min_rad: &lo,
                     joint_max_rad: &hi,
-                    fov_margin_mm: 5.0,
-                    string_margin: 0.05,
+                    gate: &crate::core::five_point::FivePointTolerances::default(),
+                    sensor_sigma_mm: 0.05,
                 };
                 let mut rng = rand::rngs::StdRng::seed_from_u64(p as u64 + 1);
                 draw_viewpoints(&ctx, &ViewpointRanges::default(), 12, 12, 3000, &mut rng)

@@ -1,7 +1,9 @@
 //! Whole-arm candidates: viewpoints around the jig (stand-off, height along the pillar, lateral
 //! offset, tilt, roll and yaw of the sheet), each turned into joint readings by inverse
 //! kinematics of the nominal model ([`crate::core::ik`]) from the taught pose, kept when inside
-//! the joint limits and predicted (nominal model, planning margins) to see all five strings.
+//! the joint limits and predicted (nominal model, planning margins) to see all five strings
+//! where the campaign's quality gate accepts them (outside the ambiguous region of
+//! [`crate::core::visibility::square_on_both_faces`], and under noise).
 //! Every joint moves: this is the `moved_joints = "all"` kind of placement.
 //!
 //! A viewpoint is the jig's pose in the sensor frame,
@@ -10,11 +12,14 @@
 //! front of the sensor; the rotations turn the jig about that point (`trans-rz-ry-rx`).
 
 use super::candidates::{predicted_view, shrunk_fov};
+use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
 use crate::core::fov::SensorFov;
 use crate::core::ik::{solve_ik, IkSettings};
-use crate::core::jig::Jig;
+use crate::core::jig::{FivePoints, Jig};
+use crate::core::measurement::predict_all;
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::robot::RobotModel;
+use crate::core::visibility::{crossings_square_on_both_faces, noise_risk};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -30,17 +35,31 @@ pub struct ViewpointRanges {
     pub tilt_deg: f64,
     pub roll_deg: f64,
     pub yaw_deg: f64,
+    /// Margins the crossings predicted by the nominal model keep: inside the field of view's
+    /// width and depth range (mm), off the strings' ends (a fraction of their length, on top
+    /// of the sensor's own `string_end_margin`), and above its smallest incidence (sine).
+    /// Wider than the joint-range planner's `[plan]` margins: a viewpoint lies up to tens of
+    /// degrees from the taught pose, and the nominal SCP's error of a few degrees moves its
+    /// crossings by millimetres. On the whole-arm bench (`examples/kinematics_bench.rs`) the
+    /// joint-range margins (5 mm, 0.05, none) lost 5 to 20 % of the planned poses to the true
+    /// sensor's field of view, grazing strings first; these lose none.
+    pub fov_margin_mm: f64,
+    pub string_margin: f64,
+    pub incidence_margin_sin: f64,
 }
 
 impl Default for ViewpointRanges {
     fn default() -> Self {
         ViewpointRanges {
             standoff_mm: None,
-            height_fraction: [0.25, 0.75],
-            lateral_mm: 20.0,
-            tilt_deg: 20.0,
-            roll_deg: 20.0,
-            yaw_deg: 25.0,
+            height_fraction: [0.15, 0.85],
+            lateral_mm: 40.0,
+            tilt_deg: 40.0,
+            roll_deg: 40.0,
+            yaw_deg: 40.0,
+            fov_margin_mm: 10.0,
+            string_margin: 0.1,
+            incidence_margin_sin: 0.05,
         }
     }
 }
@@ -64,9 +83,25 @@ pub struct ViewpointContext<'a> {
     pub taught_rad: &'a [f64],
     pub joint_min_rad: &'a [f64],
     pub joint_max_rad: &'a [f64],
-    pub fov_margin_mm: f64,
-    pub string_margin: f64,
+    /// The campaign's quality gate, run on each candidate's predicted points (noise-free and
+    /// with [`GATE_TRIALS`] draws of [`GATE_NOISE_FACTOR`] times `sensor_sigma_mm` noise): a
+    /// view it refuses even once is dropped, since the campaign would retake it and then skip
+    /// it.
+    pub gate: &'a FivePointTolerances,
+    /// The sensor's noise, mm per coordinate.
+    pub sensor_sigma_mm: f64,
 }
+
+/// Noisy runs of the quality gate per candidate view.
+pub const GATE_TRIALS: usize = 8;
+
+/// The noise a candidate view must survive, in multiples of the sensor's: the true view differs
+/// from the predicted one (the nominal SCP is off by degrees, the jig's holes by a tenth of a
+/// millimetre), and a view the gate accepts only narrowly at the sensor's own noise is refused
+/// at the true one again and again. On the whole-arm bench (`examples/kinematics_bench.rs`,
+/// 5 cells x 42 campaigns of 6 x 15 poses) factors 1, 2 and 3 left 319, 153 and 69 poses
+/// skipped after their retakes (746, 378 and 193 retakes).
+pub const GATE_NOISE_FACTOR: f64 = 3.0;
 
 /// Why no viewpoints were found.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -82,13 +117,26 @@ pub enum ViewpointError {
 }
 
 fn check(r: &ViewpointRanges) -> Result<(), ViewpointError> {
-    let finite = [r.lateral_mm, r.tilt_deg, r.roll_deg, r.yaw_deg]
-        .iter()
-        .all(|v| v.is_finite() && *v >= 0.0);
+    let finite = [
+        r.lateral_mm,
+        r.tilt_deg,
+        r.roll_deg,
+        r.yaw_deg,
+        r.fov_margin_mm,
+        r.string_margin,
+        r.incidence_margin_sin,
+    ]
+    .iter()
+    .all(|v| v.is_finite() && *v >= 0.0);
     let [h0, h1] = r.height_fraction;
     if !finite || !(0.0..=1.0).contains(&h0) || !(h0..=1.0).contains(&h1) {
         return Err(ViewpointError::Ranges(
             "ranges must be finite and non-negative, heights fractions 0 <= lo <= hi <= 1",
+        ));
+    }
+    if r.string_margin >= 0.4 || r.incidence_margin_sin >= 0.5 {
+        return Err(ViewpointError::Ranges(
+            "string_margin must be below 0.4 and incidence_margin_sin below 0.5",
         ));
     }
     if let Some([s0, s1]) = r.standoff_mm {
@@ -120,7 +168,32 @@ pub fn viewpoint_pose(
         * Iso3::translation(-height_mm, 0.0, 0.0)
 }
 
-/// Draws up to `wanted` reachable, visible viewpoints in at most `max_draws` draws; fewer than
+/// Whether the quality gate would refuse the view the nominal model predicts at `q_rad`: in
+/// the ambiguous region (the sheet nearly square to the strings on both front faces), or
+/// refused on the noise-free points, or on any of [`GATE_TRIALS`] noisier copies (a weak view:
+/// two jig poses fitting about equally well, a face too short). Such a pose would cost the
+/// campaign its retakes and then be skipped.
+fn gate_refuses<R: Rng + ?Sized>(ctx: &ViewpointContext, q_rad: &[f64], rng: &mut R) -> bool {
+    let Ok(t_base_flange) = ctx.robot.t_base_flange(q_rad) else {
+        return true;
+    };
+    let Ok(crossings) = predict_all(
+        ctx.jig,
+        &(t_base_flange * ctx.t_flange_sensor),
+        ctx.t_base_jig,
+    ) else {
+        return true;
+    };
+    if crossings_square_on_both_faces(&crossings, ctx.jig.side_mm) {
+        return true;
+    }
+    let points: FivePoints = std::array::from_fn(|i| crossings[i].yz_sensor);
+    let sigma_mm = GATE_NOISE_FACTOR * ctx.sensor_sigma_mm;
+    jig_pose_from_five_points(ctx.jig, &points, Labelling::Unknown, ctx.gate).is_err()
+        || noise_risk(ctx.jig, &points, ctx.gate, sigma_mm, GATE_TRIALS, rng).refused() > 0
+}
+
+/// Draws up to `wanted` reachable, visible, unambiguous viewpoints in at most `max_draws` draws; fewer than
 /// `required` is an error.
 pub fn draw_viewpoints<R: Rng + ?Sized>(
     ctx: &ViewpointContext,
@@ -131,7 +204,8 @@ pub fn draw_viewpoints<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> Result<Vec<Viewpoint>, ViewpointError> {
     check(ranges)?;
-    let fov = shrunk_fov(ctx.fov, ctx.fov_margin_mm, ctx.string_margin);
+    let mut fov = shrunk_fov(ctx.fov, ranges.fov_margin_mm, ranges.string_margin);
+    fov.min_incidence_sin = (fov.min_incidence_sin + ranges.incidence_margin_sin).min(0.99);
     let [s0, s1] = ranges.standoff_mm.unwrap_or([fov.z_min_mm, fov.z_max_mm]);
     let [h0, h1] = ranges.height_fraction;
     let uniform = |rng: &mut R, lo: f64, hi: f64| {
@@ -175,6 +249,7 @@ pub fn draw_viewpoints<R: Rng + ?Sized>(
             &q,
         )
         .is_ok()
+            && !gate_refuses(ctx, &q, rng)
         {
             out.push(Viewpoint {
                 t_sensor_jig,
@@ -214,8 +289,8 @@ mod tests {
             taught_rad: &p.taught_joints_rad,
             joint_min_rad: &lo,
             joint_max_rad: &hi,
-            fov_margin_mm: 5.0,
-            string_margin: 0.05,
+            gate: &FivePointTolerances::default(),
+            sensor_sigma_mm: 0.05,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(11);
         let views =
@@ -230,6 +305,21 @@ mod tests {
             let t = cell.robot_nominal.t_base_flange(&v.joints_rad).unwrap() * t_flange_sensor;
             let want = p.t_base_jig * v.t_sensor_jig.inverse();
             assert!((t.translation.vector - want.translation.vector).norm() < 1e-4);
+            // ... where the quality gate accepts what the nominal model predicts.
+            let crossings = predict_all(&cell.jig_nominal, &t, &p.t_base_jig).unwrap();
+            assert!(!crossings_square_on_both_faces(
+                &crossings,
+                cell.jig_nominal.side_mm
+            ));
+            let points: FivePoints = std::array::from_fn(|i| crossings[i].yz_sensor);
+            let gate = FivePointTolerances::default();
+            assert!(jig_pose_from_five_points(
+                &cell.jig_nominal,
+                &points,
+                Labelling::Unknown,
+                &gate
+            )
+            .is_ok());
         }
         assert!(moved.iter().all(|m| *m > 0.5f64.to_radians()), "{moved:?}");
         // Ranges that cannot work are named.
@@ -241,5 +331,27 @@ mod tests {
             draw_viewpoints(&ctx, &bad, 1, 1, 10, &mut rng),
             Err(ViewpointError::Ranges(_))
         ));
+        for bad in [
+            ViewpointRanges {
+                string_margin: 0.45,
+                ..ViewpointRanges::default()
+            },
+            ViewpointRanges {
+                fov_margin_mm: f64::NAN,
+                ..ViewpointRanges::default()
+            },
+            ViewpointRanges {
+                incidence_margin_sin: -0.1,
+                ..ViewpointRanges::default()
+            },
+        ] {
+            assert!(
+                matches!(
+                    draw_viewpoints(&ctx, &bad, 1, 1, 10, &mut rng),
+                    Err(ViewpointError::Ranges(_))
+                ),
+                "{bad:?}"
+            );
+        }
     }
 }
