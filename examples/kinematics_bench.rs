@@ -16,7 +16,8 @@
 //! then skipped (the counts are printed).
 //!
 //! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N);
-//! `-- --decompose N --repeats R`: the planned campaign's prediction against R noise draws.
+//! `-- --decompose N --repeats R`: the planned campaign's prediction against R noise draws;
+//! `-- --study N`: its prediction as the viewpoint ranges widen and the candidates grow.
 
 use nalgebra::Point3;
 use rand::rngs::StdRng;
@@ -33,6 +34,8 @@ use scpcal::core::plan::viewpoints::{draw_viewpoints, ViewpointContext, Viewpoin
 use scpcal::core::plan::whole_arm::{design, full_model};
 use scpcal::core::point::{point_in_base, CellCalibration};
 use scpcal::core::pose::{Iso3, Pose6};
+use scpcal::core::profile::ReportedPoints;
+use scpcal::core::profile::{label_reported_points, ExtractionSettings};
 use scpcal::core::robot::{DhJointDeg, RobotModel};
 use scpcal::core::sim::{PlacementConfig, SimCell, SimConfig};
 
@@ -188,6 +191,7 @@ fn viewpoints(
         taught_rad: &pl.taught_joints_rad,
         joint_min_rad: &limits.0,
         joint_max_rad: &limits.1,
+        extraction: &scpcal::core::profile::ExtractionSettings::default(),
         gate: &FivePointTolerances::default(),
         sensor_sigma_mm: cell.config.sensor_sigma_mm,
     };
@@ -205,19 +209,20 @@ impl Bench {
     }
 
     fn with(seed: u64, sources: Sources) -> Bench {
+        Bench::with_candidates(seed, sources, &ViewpointRanges::default(), CANDIDATES)
+    }
+
+    /// A bench cell whose calibration candidates come from `ranges`, `count` per placement.
+    fn with_candidates(
+        seed: u64,
+        sources: Sources,
+        ranges: &ViewpointRanges,
+        count: usize,
+    ) -> Bench {
         let cell = cell_with(seed, sources);
         let limits = (vec![-170f64.to_radians(); 6], vec![170f64.to_radians(); 6]);
         let candidates = (0..CALIBRATION)
-            .map(|p| {
-                viewpoints(
-                    &cell,
-                    p,
-                    CANDIDATES,
-                    seed * 100 + p as u64,
-                    &limits,
-                    &ViewpointRanges::default(),
-                )
-            })
+            .map(|p| viewpoints(&cell, p, count, seed * 100 + p as u64, &limits, ranges))
             .collect();
         let validation = (CALIBRATION..CALIBRATION + 3)
             .flat_map(|p| {
@@ -251,13 +256,15 @@ impl Bench {
 
     /// Measures configurations (actual joints) per calibration placement with noise, as a
     /// campaign would: a pose the true sensor cannot use (a string out of view) is lost; one
-    /// whose points the quality gate refuses (the jig's pose from five points, labelling
-    /// unknown, default tolerances) is measured again up to [`RETAKES`] times, then skipped.
+    /// whose points the campaign refuses (the extraction's shape checks, then the quality gate:
+    /// the jig's pose from five points, labelling unknown; default settings) is measured again
+    /// up to [`RETAKES`] times, then skipped.
     fn dataset(&self, poses: &[Vec<Vec<f64>>], seed: u64) -> CalibrationData {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut samples = Vec::new();
         let (mut unseen, mut retakes, mut skipped, mut total) = (0, 0, 0, 0);
         let tolerances = FivePointTolerances::default();
+        let extraction = ExtractionSettings::default();
         for (p, qs) in poses.iter().enumerate() {
             for (k, q) in qs.iter().enumerate() {
                 total += 1;
@@ -267,12 +274,23 @@ impl Bench {
                         break;
                     };
                     retakes += usize::from(attempt > 0);
-                    let gate = jig_pose_from_five_points(
-                        &self.cell.jig_nominal,
-                        &points,
-                        Labelling::Unknown,
-                        &tolerances,
-                    );
+                    let reported = ReportedPoints {
+                        frame_counter: 0,
+                        timestamp_us: 0,
+                        points_sensor: points.to_vec(),
+                    };
+                    let gate =
+                        label_reported_points(&reported, &self.cell.jig_nominal, &extraction)
+                            .map_err(|e| e.to_string())
+                            .and_then(|e| {
+                                jig_pose_from_five_points(
+                                    &self.cell.jig_nominal,
+                                    &e.points,
+                                    Labelling::Unknown,
+                                    &tolerances,
+                                )
+                                .map_err(|e| e.to_string())
+                            });
                     if gate.is_ok() {
                         accepted = Some(points);
                         break;
@@ -601,7 +619,75 @@ fn scatter_of_one_draw(
     (dof, (2.0 / dof).sqrt())
 }
 
+/// `--study N`: the planned 6 x 15's predicted error (no measurement) as the viewpoint ranges
+/// widen and the candidates grow, on cells 1..=N: what chose `ViewpointRanges::default()`.
+fn study(cells: u64) {
+    let narrow = scan_ranges();
+    let ranges = |tilt: f64, roll: f64, yaw: f64, lateral: f64, height: [f64; 2]| ViewpointRanges {
+        tilt_deg: tilt,
+        roll_deg: roll,
+        yaw_deg: yaw,
+        lateral_mm: lateral,
+        height_fraction: height,
+        ..ViewpointRanges::default()
+    };
+    let rows: Vec<(&str, ViewpointRanges, usize)> = vec![
+        (
+            "±20-25° (the first planner's), 60 candidates",
+            narrow.clone(),
+            60,
+        ),
+        ("±20-25°, 200 candidates", narrow.clone(), 200),
+        ("±20-25°, 400 candidates", narrow.clone(), 400),
+        (
+            "tilt ±40°, 200",
+            ranges(40.0, 20.0, 25.0, 20.0, [0.25, 0.75]),
+            200,
+        ),
+        (
+            "roll ±40°, 200",
+            ranges(20.0, 40.0, 25.0, 20.0, [0.25, 0.75]),
+            200,
+        ),
+        (
+            "yaw ±40°, 200",
+            ranges(20.0, 20.0, 40.0, 20.0, [0.25, 0.75]),
+            200,
+        ),
+        (
+            "tilt and roll ±40°, 200",
+            ranges(40.0, 40.0, 25.0, 20.0, [0.25, 0.75]),
+            200,
+        ),
+        ("the defaults, 200", ViewpointRanges::default(), 200),
+        (
+            "the defaults, 400 (the bench)",
+            ViewpointRanges::default(),
+            400,
+        ),
+        ("±60°, 400", ranges(60.0, 60.0, 60.0, 40.0, [0.1, 0.9]), 400),
+    ];
+    println!("predicted held-out RMS of the planned 6 x 15 (MAP all DH + jig), mm, per cell:");
+    for (label, r, count) in rows {
+        let predicted: Vec<String> = (1..=cells)
+            .map(|seed| {
+                let b = Bench::with_candidates(seed, ALL_SOURCES, &r, count);
+                format!("{:.3}", plan_campaign(&b).predicted)
+            })
+            .collect();
+        println!("  {label:<48} {}", predicted.join(" "));
+    }
+}
+
 fn main() {
+    if let Some(cells) = std::env::args()
+        .skip_while(|a| a != "--study")
+        .nth(1)
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        study(cells);
+        return;
+    }
     let repeats: u64 = std::env::args()
         .skip_while(|a| a != "--repeats")
         .nth(1)

@@ -479,13 +479,17 @@ mod daemon {
     }
 
     async fn start(tweak: impl FnOnce(&mut RawConfig)) -> Running {
+        start_from(super::EXAMPLE, tweak).await
+    }
+
+    async fn start_from(example: &str, tweak: impl FnOnce(&mut RawConfig)) -> Running {
         let cell_config = MockCellConfig {
             max_joint_speed_deg_s: 5000.0,
             ..MockCellConfig::default()
         };
         let cell = MockCell::start(&cell_config).await.unwrap();
         let state = tempfile::tempdir().unwrap();
-        let mut raw: RawConfig = toml::from_str(super::EXAMPLE).unwrap();
+        let mut raw: RawConfig = toml::from_str(example).unwrap();
         raw.links.robot.link = LinkConfig::Tcp {
             address: cell.robot_addr().to_string(),
         };
@@ -591,6 +595,44 @@ mod daemon {
         assert_eq!(checked["poses"], 3, "{checked}");
         let spread = checked["max_deviation_mm"].as_f64().unwrap();
         assert!(spread > 0.0 && spread < 1.0, "spread {spread} mm");
+        running.stop().await;
+    }
+
+    /// Whole-arm viewpoints (wide tilts and rolls of the sheet) are measured by the mock's
+    /// rendered profiles and the campaign's own extraction and gate as planned: no pause, at
+    /// most a pose skipped.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn whole_arm_placements_are_measured_as_planned_without_a_pause() {
+        let joint_range =
+            "moved_joints = [4, 5, 6], range_deg = [6.0, 6.0, 20.0], count = 7, candidates = 500";
+        assert_eq!(super::EXAMPLE.matches(joint_range).count(), 3);
+        let example = super::EXAMPLE.replace(
+            joint_range,
+            "moved_joints = \"all\", count = 15, candidates = 200",
+        );
+        let running = start_from(&example, |_| {}).await;
+        let (phase, reason, id) = running.run_campaign().await;
+        assert_eq!(phase, Phase::AwaitingDecision, "{reason:?}");
+        let store = Store::open(running.state.path()).unwrap();
+        let record = store.load_record(&id).unwrap();
+        for p in &record.plan {
+            assert_eq!(p.poses_deg.len(), 15, "placement {}", p.name);
+            // Every joint moved somewhere in the placement.
+            for j in 0..6 {
+                let moved = p
+                    .poses_deg
+                    .iter()
+                    .map(|q| (q[j] - p.poses_deg[0][j]).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    moved > 1.0,
+                    "placement {}: joint {} moved {moved}",
+                    p.name,
+                    j + 1
+                );
+            }
+        }
+        assert!(record.skipped.len() <= 2, "{:?}", record.skipped);
         running.stop().await;
     }
 

@@ -652,6 +652,7 @@ fn whole_arm_candidates(
         taught_rad: &p.taught_rad,
         joint_min_rad: &req.joint_min_rad,
         joint_max_rad: &req.joint_max_rad,
+        extraction: &crate::core::profile::ExtractionSettings::default(),
         gate: &FivePointTolerances::default(),
         sensor_sigma_mm: req.noise.sensor_sigma_mm,
     };

@@ -279,6 +279,7 @@ mod tests {
                     taught_rad: &pl.taught_joints_rad,
                     joint_min_rad: &lo,
                     joint_max_rad: &hi,
+                    extraction: &crate::core::profile::ExtractionSettings::default(),
                     gate: &crate::core::five_point::FivePointTolerances::default(),
                     sensor_sigma_mm: 0.05,
                 };

@@ -18,8 +18,11 @@ use crate::core::ik::{solve_ik, IkSettings};
 use crate::core::jig::{FivePoints, Jig};
 use crate::core::measurement::predict_all;
 use crate::core::pose::{Iso3, Pose6};
+use crate::core::profile::ReportedPoints;
+use crate::core::profile::{label_reported_points, ExtractionSettings};
 use crate::core::robot::RobotModel;
-use crate::core::visibility::{crossings_square_on_both_faces, noise_risk};
+use crate::core::sim::gaussian;
+use crate::core::visibility::crossings_square_on_both_faces;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -83,10 +86,11 @@ pub struct ViewpointContext<'a> {
     pub taught_rad: &'a [f64],
     pub joint_min_rad: &'a [f64],
     pub joint_max_rad: &'a [f64],
-    /// The campaign's quality gate, run on each candidate's predicted points (noise-free and
-    /// with [`GATE_TRIALS`] draws of [`GATE_NOISE_FACTOR`] times `sensor_sigma_mm` noise): a
-    /// view it refuses even once is dropped, since the campaign would retake it and then skip
-    /// it.
+    /// The campaign's extraction and quality gate, run on each candidate's predicted points
+    /// (noise-free and with [`GATE_TRIALS`] draws of [`GATE_NOISE_FACTOR`] times
+    /// `sensor_sigma_mm` noise): a view they refuse even once is dropped, since the campaign
+    /// would retake it and then skip it, or pause.
+    pub extraction: &'a ExtractionSettings,
     pub gate: &'a FivePointTolerances,
     /// The sensor's noise, mm per coordinate.
     pub sensor_sigma_mm: f64,
@@ -170,9 +174,10 @@ pub fn viewpoint_pose(
 
 /// Whether the quality gate would refuse the view the nominal model predicts at `q_rad`: in
 /// the ambiguous region (the sheet nearly square to the strings on both front faces), or
-/// refused on the noise-free points, or on any of [`GATE_TRIALS`] noisier copies (a weak view:
-/// two jig poses fitting about equally well, a face too short). Such a pose would cost the
-/// campaign its retakes and then be skipped.
+/// refused by the campaign's extraction and gate on the noise-free points or on any of
+/// [`GATE_TRIALS`] noisier copies (not a front view of the jig, a weak view: two jig poses
+/// fitting about equally well, a face too short). Such a pose would cost the campaign its
+/// retakes and then be skipped, or pause it.
 fn gate_refuses<R: Rng + ?Sized>(ctx: &ViewpointContext, q_rad: &[f64], rng: &mut R) -> bool {
     let Ok(t_base_flange) = ctx.robot.t_base_flange(q_rad) else {
         return true;
@@ -189,8 +194,33 @@ fn gate_refuses<R: Rng + ?Sized>(ctx: &ViewpointContext, q_rad: &[f64], rng: &mu
     }
     let points: FivePoints = std::array::from_fn(|i| crossings[i].yz_sensor);
     let sigma_mm = GATE_NOISE_FACTOR * ctx.sensor_sigma_mm;
-    jig_pose_from_five_points(ctx.jig, &points, Labelling::Unknown, ctx.gate).is_err()
-        || noise_risk(ctx.jig, &points, ctx.gate, sigma_mm, GATE_TRIALS, rng).refused() > 0
+    (0..=GATE_TRIALS).any(|trial| {
+        let mut noisy = points;
+        if trial > 0 {
+            for p in noisy.iter_mut() {
+                p.x += sigma_mm * gaussian(rng);
+                p.y += sigma_mm * gaussian(rng);
+            }
+        }
+        campaign_refuses(ctx, &noisy)
+    })
+}
+
+/// What the campaign does with five measured points: the extraction's shape checks and
+/// labelling (the middle string nearest, the spacings and collinearity the jig allows), then
+/// the quality gate (`daemon::engine::measure`'s `extract` and `gate`).
+fn campaign_refuses(ctx: &ViewpointContext, points: &FivePoints) -> bool {
+    let reported = ReportedPoints {
+        frame_counter: 0,
+        timestamp_us: 0,
+        points_sensor: points.to_vec(),
+    };
+    match label_reported_points(&reported, ctx.jig, ctx.extraction) {
+        Ok(e) => {
+            jig_pose_from_five_points(ctx.jig, &e.points, Labelling::Unknown, ctx.gate).is_err()
+        }
+        Err(_) => true,
+    }
 }
 
 /// Draws up to `wanted` reachable, visible, unambiguous viewpoints in at most `max_draws` draws; fewer than
@@ -289,6 +319,7 @@ mod tests {
             taught_rad: &p.taught_joints_rad,
             joint_min_rad: &lo,
             joint_max_rad: &hi,
+            extraction: &ExtractionSettings::default(),
             gate: &FivePointTolerances::default(),
             sensor_sigma_mm: 0.05,
         };
