@@ -1,9 +1,12 @@
 //! Tests of the pose from five points: exact recovery on noise-free views of an ideal and of a
 //! measured jig, every rejection, robustness against arbitrary input, behaviour under noise.
 
+use super::ambiguity::pose_distance;
+use super::closed_form::top_side_of;
 use super::*;
 use crate::core::jig::JigString;
 use crate::core::pose::Pose6;
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use proptest::prelude::*;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
