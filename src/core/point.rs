@@ -60,10 +60,9 @@ mod tests {
         }
     }
 
-    /// By hand: a planar two-link arm (standard DH, all `alpha` 0) with a 10 degree offset on
-    /// joint 2, a sensor 50 mm out along the flange's z and turned 90 degrees about it.
-    #[test]
-    fn a_planar_arm_by_hand() {
+    /// The planar example: [`two_link`] at joints 30 and 20 degrees, a sensor 50 mm out along
+    /// the flange's z and turned 90 degrees about it, measuring the sheet point (5, 7).
+    fn planar_example_point() -> Point3<f64> {
         let calibration = CellCalibration {
             robot: two_link(),
             t_flange_sensor: Pose6 {
@@ -77,7 +76,14 @@ mod tests {
             .to_params(),
         };
         let q = [30f64.to_radians(), 20f64.to_radians()];
-        let p = point_in_base(&calibration, &q, &sheet_point(&Vector2::new(5.0, 7.0))).unwrap();
+        point_in_base(&calibration, &q, &sheet_point(&Vector2::new(5.0, 7.0))).unwrap()
+    }
+
+    /// By hand: a planar two-link arm (standard DH, all `alpha` 0) with a 10 degree offset on
+    /// joint 2, a sensor 50 mm out along the flange's z and turned 90 degrees about it.
+    #[test]
+    fn a_planar_arm_by_hand() {
+        let p = planar_example_point();
         // Flange: x = 300 cos 30 + 200 cos(30 + 20 + 10), same with sin, z = 100.
         let (c1, s1) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
         let (c12, s12) = (60f64.to_radians().cos(), 60f64.to_radians().sin());
@@ -95,20 +101,7 @@ mod tests {
     #[test]
     fn the_documented_example_is_what_the_code_computes() {
         let doc = include_str!("../../protocol/kinematics.md");
-        let calibration = CellCalibration {
-            robot: two_link(),
-            t_flange_sensor: Pose6 {
-                x: 0.0,
-                y: 0.0,
-                z: 50.0,
-                rx: 0.0,
-                ry: 0.0,
-                rz: 90.0,
-            }
-            .to_params(),
-        };
-        let q = [30f64.to_radians(), 20f64.to_radians()];
-        let p = point_in_base(&calibration, &q, &sheet_point(&Vector2::new(5.0, 7.0))).unwrap();
+        let p = planar_example_point();
         let stated = format!("= ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z);
         assert!(doc.contains(&stated), "the doc should state {stated}");
     }

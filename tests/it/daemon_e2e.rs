@@ -166,9 +166,7 @@ async fn a_full_campaign_over_a_pseudo_terminal_serial_link() {
 /// a regression only sometimes. The order itself is by construction (`Engine::announce`).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_status_already_shows_what_an_event_announced() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let (cell, _dir, daemon) = cell_and_daemon(|_| {}).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
     let id = start_named(&mut control, QUICK).await;
@@ -332,9 +330,7 @@ async fn abort_mid_move_sends_stop_and_keeps_every_sample() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn accept_then_rollback_keeps_the_whole_history() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let (cell, dir, daemon) = cell_and_daemon(|_| {}).await;
     let mut control = daemon.client().await;
     let mut calibrations = Vec::new();
     for round in 0..2 {

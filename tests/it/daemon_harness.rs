@@ -139,6 +139,20 @@ pub fn config(cell: &MockCell, state_dir: &Path, link: RobotLink) -> RawConfig {
     raw
 }
 
+/// What most daemon tests start from: a mock cell at 3000 deg/s reached over TCP, a fresh
+/// state directory (removed when the returned guard drops: keep it bound) and a daemon on
+/// both, with the test configuration as `adjust` leaves it.
+pub async fn cell_and_daemon(
+    adjust: impl FnOnce(&mut RawConfig),
+) -> (MockCell, tempfile::TempDir, Daemon) {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let mut raw = config(&cell, dir.path(), RobotLink::Tcp);
+    adjust(&mut raw);
+    let daemon = Daemon::start(raw).await;
+    (cell, dir, daemon)
+}
+
 /// A daemon running in this process on its own operator port.
 pub struct Daemon {
     pub addr: SocketAddr,

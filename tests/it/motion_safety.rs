@@ -92,6 +92,46 @@ fn limits_and_plan() -> impl Strategy<Value = (MotionLimits, Vec<MoveTarget>)> {
         })
 }
 
+/// A mock robot that takes anything at once: whatever the host lets through arrives.
+fn accept_anything_robot(axes: usize) -> MockRobot {
+    MockRobot::new(MockRobotConfig {
+        initial_joints_deg: vec![0.0; axes],
+        joint_min_deg: vec![-1e6; axes],
+        joint_max_deg: vec![1e6; axes],
+        max_joint_speed_deg_s: 1e9,
+        ..MockRobotConfig::default()
+    })
+}
+
+/// Every MOVE the mock received lies within the limits and below the speed cap, and exactly
+/// the `allowed` ones the host accepted arrived.
+fn moves_on_the_wire_within(
+    robot: &MockRobot,
+    limits: &MotionLimits,
+    allowed: u64,
+) -> Result<(), TestCaseError> {
+    for m in robot.received_moves() {
+        prop_assert!(
+            m.speed_pct > 0.0 && m.speed_pct <= limits.max_speed_pct,
+            "speed {} on the wire, cap {}",
+            m.speed_pct,
+            limits.max_speed_pct
+        );
+        for (j, v) in m.joints_deg.iter().enumerate() {
+            prop_assert!(
+                *v >= limits.joint_min_deg[j] && *v <= limits.joint_max_deg[j],
+                "joint {} = {} on the wire, limits [{}, {}]",
+                j + 1,
+                v,
+                limits.joint_min_deg[j],
+                limits.joint_max_deg[j]
+            );
+        }
+    }
+    prop_assert_eq!(robot.counters().moves_received, allowed);
+    Ok(())
+}
+
 /// Sends every target of the plan through a real client to a mock over TCP and checks each
 /// MOVE the mock received against the limits.
 fn run_plan(limits: MotionLimits, plan: Vec<MoveTarget>) -> Result<(), TestCaseError> {
@@ -100,15 +140,7 @@ fn run_plan(limits: MotionLimits, plan: Vec<MoveTarget>) -> Result<(), TestCaseE
         .build()
         .unwrap();
     runtime.block_on(async move {
-        let n = limits.axis_count();
-        let robot = MockRobot::new(MockRobotConfig {
-            initial_joints_deg: vec![0.0; n],
-            // The mock takes anything: whatever the host lets through arrives.
-            joint_min_deg: vec![-1e6; n],
-            joint_max_deg: vec![1e6; n],
-            max_joint_speed_deg_s: 1e9,
-            ..MockRobotConfig::default()
-        });
+        let robot = accept_anything_robot(limits.axis_count());
         let server = robot.serve_tcp().await.unwrap();
         let mut client = RobotClient::new(
             TcpConnector {
@@ -136,26 +168,7 @@ fn run_plan(limits: MotionLimits, plan: Vec<MoveTarget>) -> Result<(), TestCaseE
             // Let the (instant) move finish so the next one is not refused as busy.
             tokio::time::sleep(Duration::from_millis(1)).await;
         }
-        for m in robot.received_moves() {
-            prop_assert!(
-                m.speed_pct > 0.0 && m.speed_pct <= limits.max_speed_pct,
-                "speed {} on the wire, cap {}",
-                m.speed_pct,
-                limits.max_speed_pct
-            );
-            for (j, v) in m.joints_deg.iter().enumerate() {
-                prop_assert!(
-                    *v >= limits.joint_min_deg[j] && *v <= limits.joint_max_deg[j],
-                    "joint {} = {} on the wire, limits [{}, {}]",
-                    j + 1,
-                    v,
-                    limits.joint_min_deg[j],
-                    limits.joint_max_deg[j]
-                );
-            }
-        }
-        prop_assert_eq!(robot.counters().moves_received, allowed);
-        Ok(())
+        moves_on_the_wire_within(&robot, &limits, allowed)
     })
 }
 
@@ -172,14 +185,7 @@ fn run_plan_simple_message(
         .build()
         .unwrap();
     runtime.block_on(async move {
-        let n = limits.axis_count();
-        let robot = MockRobot::new(MockRobotConfig {
-            initial_joints_deg: vec![0.0; n],
-            joint_min_deg: vec![-1e6; n],
-            joint_max_deg: vec![1e6; n],
-            max_joint_speed_deg_s: 1e9,
-            ..MockRobotConfig::default()
-        });
+        let robot = accept_anything_robot(limits.axis_count());
         let server = MockSimpleMessageServer::start(
             robot.clone(),
             MockSimpleMessageConfig {
@@ -220,26 +226,7 @@ fn run_plan_simple_message(
             );
             allowed += u64::from(sent.is_ok());
         }
-        for m in robot.received_moves() {
-            prop_assert!(
-                m.speed_pct > 0.0 && m.speed_pct <= limits.max_speed_pct,
-                "speed {} on the wire, cap {}",
-                m.speed_pct,
-                limits.max_speed_pct
-            );
-            for (j, v) in m.joints_deg.iter().enumerate() {
-                prop_assert!(
-                    *v >= limits.joint_min_deg[j] && *v <= limits.joint_max_deg[j],
-                    "joint {} = {} on the wire, limits [{}, {}]",
-                    j + 1,
-                    v,
-                    limits.joint_min_deg[j],
-                    limits.joint_max_deg[j]
-                );
-            }
-        }
-        prop_assert_eq!(robot.counters().moves_received, allowed);
-        Ok(())
+        moves_on_the_wire_within(&robot, &limits, allowed)
     })
 }
 

@@ -89,6 +89,65 @@ fn target(offset_deg: f64) -> MoveTarget {
     }
 }
 
+/// An e-stop 60 ms into a move: STOP is sent and acknowledged, the fault reported, and the
+/// next move refused before the wire while the e-stop holds.
+async fn estop_during_a_move_is_stopped_reported_and_refuses_the_next(profile: Profile) {
+    let mut r = rig(profile, 50.0, 10_000).await;
+    r.robot
+        .faults(|f| f.estop_during_next_move = Some(Duration::from_millis(60)));
+    let err = r.client.move_and_settle(&target(20.0)).await.unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RobotError::FaultDuringMove {
+                reason: NotReady::EStop,
+                stop: StopOutcome::Acknowledged,
+                ..
+            }
+        ),
+        "{profile:?}: {err}"
+    );
+    assert!(r.robot.counters().stops >= 1, "{profile:?}");
+    assert_eq!(r.robot.counters().moves_received, 1, "{profile:?}");
+    let again = r.client.move_to(&target(5.0)).await.unwrap_err();
+    assert!(
+        matches!(again, RobotError::NotReady(NotReady::EStop)),
+        "{profile:?}: {again}"
+    );
+    assert_eq!(r.robot.counters().moves_received, 1, "{profile:?}");
+}
+
+/// A motion that never settles: the deadline, then an acknowledged STOP, and the arm at rest.
+async fn never_settling_hits_the_deadline_and_is_stopped(profile: Profile) {
+    let mut r = rig(profile, 500.0, 600).await;
+    r.robot.faults(|f| f.never_settle = true);
+    let err = r.client.move_and_settle(&target(5.0)).await.unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RobotError::SettleDeadline {
+                stop: StopOutcome::Acknowledged,
+                ..
+            }
+        ),
+        "{profile:?}: {err}"
+    );
+    assert!(r.robot.counters().stops >= 1, "{profile:?}");
+    assert!(!r.robot.with_state(|s| s.in_motion()), "{profile:?}");
+}
+
+/// Garbage before the reply to STOP: the link resynchronises by reconnecting and STOP,
+/// repeatable, gets through on the fresh link.
+async fn garbage_before_the_stop_reply_is_resynchronised(profile: Profile) {
+    let mut r = rig(profile, 500.0, 5000).await;
+    r.client.state().await.unwrap();
+    r.robot
+        .faults(|f| f.garbage_before_next_reply = Some(vec![0xff, 0xff, 0xff, 0x7f, 1, 2]));
+    let stop = r.client.stop().await;
+    assert!(stop.is_ok(), "{profile:?}: {stop:?}");
+    assert!(r.robot.counters().stops >= 1, "{profile:?}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_profile_moves_and_settles_within_tolerance() {
     for profile in Profile::ALL {
@@ -111,30 +170,7 @@ async fn every_profile_moves_and_settles_within_tolerance() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn staubli_estop_during_a_move_sends_stop_and_reports_the_fault() {
-    let mut r = rig(Profile::Staubli, 50.0, 10_000).await;
-    r.robot
-        .faults(|f| f.estop_during_next_move = Some(Duration::from_millis(60)));
-    let err = r.client.move_and_settle(&target(20.0)).await.unwrap_err();
-    assert!(
-        matches!(
-            err,
-            RobotError::FaultDuringMove {
-                reason: NotReady::EStop,
-                stop: StopOutcome::Acknowledged,
-                ..
-            }
-        ),
-        "{err}"
-    );
-    assert!(r.robot.counters().stops >= 1);
-    assert_eq!(r.robot.counters().moves_received, 1);
-    // The next move is refused before the wire while the e-stop holds.
-    let again = r.client.move_to(&target(5.0)).await.unwrap_err();
-    assert!(
-        matches!(again, RobotError::NotReady(NotReady::EStop)),
-        "{again}"
-    );
-    assert_eq!(r.robot.counters().moves_received, 1);
+    estop_during_a_move_is_stopped_reported_and_refuses_the_next(Profile::Staubli).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -217,28 +253,7 @@ async fn fanuc_a_length_prefix_out_of_step_drops_the_link_and_the_move_is_not_re
 async fn fanuc_runs_the_same_faults_with_the_same_outcomes() {
     // E-stop while moving: STOP is sent and acknowledged (`ros_relay.kl` answers -4), the
     // fault is reported, and the next move is refused before the wire.
-    let mut r = rig(Profile::Fanuc, 50.0, 10_000).await;
-    r.robot
-        .faults(|f| f.estop_during_next_move = Some(Duration::from_millis(60)));
-    let err = r.client.move_and_settle(&target(20.0)).await.unwrap_err();
-    assert!(
-        matches!(
-            err,
-            RobotError::FaultDuringMove {
-                reason: NotReady::EStop,
-                stop: StopOutcome::Acknowledged,
-                ..
-            }
-        ),
-        "{err}"
-    );
-    assert!(r.robot.counters().stops >= 1);
-    let again = r.client.move_to(&target(5.0)).await.unwrap_err();
-    assert!(
-        matches!(again, RobotError::NotReady(NotReady::EStop)),
-        "{again}"
-    );
-    assert_eq!(r.robot.counters().moves_received, 1);
+    estop_during_a_move_is_stopped_reported_and_refuses_the_next(Profile::Fanuc).await;
 
     // Silence on the state socket while settling: a lost link, and the point is not resent.
     let mut r = rig(Profile::Fanuc, 50.0, 10_000).await;
@@ -257,30 +272,11 @@ async fn fanuc_runs_the_same_faults_with_the_same_outcomes() {
     assert_eq!(r.robot.counters().moves_received, 1, "not sent again");
 
     // Never settling: the deadline, then an acknowledged STOP, and the arm at rest.
-    let mut r = rig(Profile::Fanuc, 500.0, 600).await;
-    r.robot.faults(|f| f.never_settle = true);
-    let err = r.client.move_and_settle(&target(5.0)).await.unwrap_err();
-    assert!(
-        matches!(
-            err,
-            RobotError::SettleDeadline {
-                stop: StopOutcome::Acknowledged,
-                ..
-            }
-        ),
-        "{err}"
-    );
-    assert!(!r.robot.with_state(|s| s.in_motion()));
+    never_settling_hits_the_deadline_and_is_stopped(Profile::Fanuc).await;
 
     // Garbage before the reply to STOP: the link resynchronises by reconnecting and STOP,
     // repeatable, gets through.
-    let mut r = rig(Profile::Fanuc, 500.0, 5000).await;
-    r.client.state().await.unwrap();
-    r.robot
-        .faults(|f| f.garbage_before_next_reply = Some(vec![0xff, 0xff, 0xff, 0x7f, 1, 2]));
-    let stop = r.client.stop().await;
-    assert!(stop.is_ok(), "{stop:?}");
-    assert!(r.robot.counters().stops >= 1);
+    garbage_before_the_stop_reply_is_resynchronised(Profile::Fanuc).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -304,33 +300,12 @@ async fn staubli_a_link_dropped_after_the_point_is_an_unconfirmed_move() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn motoman_never_settling_hits_the_deadline_and_stops() {
-    let mut r = rig(Profile::Motoman, 500.0, 600).await;
-    r.robot.faults(|f| f.never_settle = true);
-    let err = r.client.move_and_settle(&target(5.0)).await.unwrap_err();
-    assert!(
-        matches!(
-            err,
-            RobotError::SettleDeadline {
-                stop: StopOutcome::Acknowledged,
-                ..
-            }
-        ),
-        "{err}"
-    );
-    assert!(r.robot.counters().stops >= 1);
-    assert!(!r.robot.with_state(|s| s.in_motion()));
+    never_settling_hits_the_deadline_and_is_stopped(Profile::Motoman).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn garbage_before_a_reply_is_loss_of_sync_not_a_misread_number() {
-    let mut r = rig(Profile::Staubli, 500.0, 5000).await;
-    r.client.state().await.unwrap();
-    r.robot
-        .faults(|f| f.garbage_before_next_reply = Some(vec![0xff, 0xff, 0xff, 0x7f, 1, 2]));
-    let err = r.client.stop().await;
-    // STOP is repeatable: the retry on a fresh link gets through.
-    assert!(err.is_ok(), "{err:?}");
-    assert!(r.robot.counters().stops >= 1);
+    garbage_before_the_stop_reply_is_resynchronised(Profile::Staubli).await;
 }
 
 #[test]

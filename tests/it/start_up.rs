@@ -8,9 +8,7 @@ use std::time::Duration;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_sensor_restarted_while_idle_costs_no_pause_at_the_next_start() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let (cell, _dir, daemon) = cell_and_daemon(|_| {}).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
     start_named(&mut control, QUICK).await;
@@ -36,9 +34,7 @@ async fn a_sensor_restarted_while_idle_costs_no_pause_at_the_next_start() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_atomic_writers_stale_temporaries_are_removed_at_start_up() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(config(&cell, dir.path(), RobotLink::Tcp)).await;
+    let (cell, dir, daemon) = cell_and_daemon(|_| {}).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
     let id = start_named(&mut control, QUICK).await;

@@ -10,19 +10,27 @@
 use super::daemon_harness::*;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::config::RawConfig;
+use scpcal::daemon::operator::OperatorClient;
 use scpcal::mock::cell::MockCell;
-use std::path::Path;
 use std::time::Duration;
 
 /// How long the mock holds the MOVE: past the test configuration's 200 ms request timeout.
 const HOLD: Duration = Duration::from_millis(500);
 
-fn test_config(cell: &MockCell, dir: &Path) -> RawConfig {
-    let mut raw = config(cell, dir, RobotLink::Tcp);
+fn short_settle_deadline(raw: &mut RawConfig) {
     // Short, so a motion that never settles fails soon; long enough for an ordinary move on a
     // loaded CI machine (600 ms was not, once).
     raw.links.robot.settle.deadline_ms = 2000;
-    raw
+}
+
+/// Starts the quick campaign and waits for it to pause: the event stream, the operator's
+/// client and the reason of the pause.
+async fn start_until_paused(daemon: &Daemon) -> (Events, OperatorClient, String) {
+    let mut events = daemon.events().await;
+    let mut control = daemon.client().await;
+    start_named(&mut control, QUICK).await;
+    let (_, reason) = events.phase(|p| p == Phase::Paused).await;
+    (events, control, reason.unwrap_or_default())
 }
 
 fn in_motion(cell: &MockCell) -> bool {
@@ -34,9 +42,7 @@ fn in_motion(cell: &MockCell) -> bool {
 /// and runs, and never settles. `resume` stops that motion and the campaign finishes.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_move_delivered_after_its_timeout_is_stopped_on_resume_and_the_campaign_finishes() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(test_config(&cell, dir.path())).await;
+    let (cell, _dir, daemon) = cell_and_daemon(short_settle_deadline).await;
     let mut moves = 0u32;
     cell.robot.on_request(Some(Box::new(move |req, s| {
         if req.verb() != "MOVE" {
@@ -50,11 +56,7 @@ async fn a_move_delivered_after_its_timeout_is_stopped_on_resume_and_the_campaig
             _ => s.script.never_settle = false,
         }
     })));
-    let mut events = daemon.events().await;
-    let mut control = daemon.client().await;
-    start_named(&mut control, QUICK).await;
-    let (_, reason) = events.phase(|p| p == Phase::Paused).await;
-    let reason = reason.unwrap_or_default();
+    let (mut events, mut control, reason) = start_until_paused(&daemon).await;
     assert!(reason.contains("MOVE may or may not"), "{reason}");
     until("the held MOVE to start its motion", || {
         cell.robot.counters().moves_started >= 2
@@ -85,9 +87,7 @@ async fn a_move_delivered_after_its_timeout_is_stopped_on_resume_and_the_campaig
 /// and the campaign finishes.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_motion_whose_stop_did_not_get_through_is_stopped_on_resume() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(test_config(&cell, dir.path())).await;
+    let (cell, _dir, daemon) = cell_and_daemon(short_settle_deadline).await;
     let mut moves = 0u32;
     cell.robot.on_request(Some(Box::new(move |req, s| {
         if req.verb() == "MOVE" {
@@ -98,11 +98,7 @@ async fn a_motion_whose_stop_did_not_get_through_is_stopped_on_resume() {
             }
         }
     })));
-    let mut events = daemon.events().await;
-    let mut control = daemon.client().await;
-    start_named(&mut control, QUICK).await;
-    let (_, reason) = events.phase(|p| p == Phase::Paused).await;
-    let reason = reason.unwrap_or_default();
+    let (mut events, mut control, reason) = start_until_paused(&daemon).await;
     assert!(reason.contains("not settled"), "{reason}");
     assert!(reason.contains("STOP could not be delivered"), "{reason}");
     assert!(in_motion(&cell), "the motion goes on");
@@ -124,9 +120,7 @@ async fn a_motion_whose_stop_did_not_get_through_is_stopped_on_resume() {
 /// step and pauses; `resume` goes on to the end each time.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_jog_is_not_stopped_behind_the_operators_back_and_stop_pauses_without_ending() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(test_config(&cell, dir.path())).await;
+    let (cell, _dir, daemon) = cell_and_daemon(short_settle_deadline).await;
     // The second MOVE never settles until the settle deadline: `stop` finds the step running.
     let mut moves = 0u32;
     cell.robot.on_request(Some(Box::new(move |req, s| {
@@ -138,11 +132,7 @@ async fn a_jog_is_not_stopped_behind_the_operators_back_and_stop_pauses_without_
     // An operator jogging at the pendant: motion nobody on the wire commanded.
     cell.robot
         .with_state(|s| s.start_hunting(tokio::time::Instant::now()));
-    let mut events = daemon.events().await;
-    let mut control = daemon.client().await;
-    start_named(&mut control, QUICK).await;
-    let (_, reason) = events.phase(|p| p == Phase::Paused).await;
-    let reason = reason.unwrap_or_default();
+    let (mut events, mut control, reason) = start_until_paused(&daemon).await;
     assert!(reason.contains("not on the daemon's command"), "{reason}");
     assert_eq!(cell.robot.counters().stops, 0, "the jog was not stopped");
     assert!(in_motion(&cell));
@@ -188,9 +178,7 @@ async fn a_jog_is_not_stopped_behind_the_operators_back_and_stop_pauses_without_
 /// keeps trying, and the reply says how it went.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_abort_keeps_trying_stop_and_says_at_once_that_the_first_did_not_get_through() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let daemon = Daemon::start(test_config(&cell, dir.path())).await;
+    let (cell, _dir, daemon) = cell_and_daemon(short_settle_deadline).await;
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
     start_named(&mut control, QUICK).await;

@@ -24,8 +24,8 @@ use super::config::{ClientSettings, ConfigError, RobotLinkConfig};
 use super::error::{NotReady, RobotError, StopOutcome};
 use super::limits::{LimitError, MotionLimits, MoveTarget};
 use super::message::{ControllerState, Frame, Identity, Reply, Request, PROTOCOL_VERSION};
+use super::settle::Settling;
 use super::transport::{Connector, LinkConnector};
-use super::RobotController;
 use futures::{SinkExt, StreamExt};
 use std::time::Duration;
 use thiserror::Error;
@@ -452,33 +452,18 @@ impl<C: Connector> RobotClient<C> {
 
     /// Polls STATE and JOINTS until settled at `target_deg`; see the module doc.
     pub async fn wait_settled(&mut self, target_deg: &[f64]) -> Result<SettleReport, RobotError> {
-        if target_deg.len() != self.limits.axis_count() {
-            return Err(LimitError::JointCount {
-                expected: self.limits.axis_count(),
-                got: target_deg.len(),
-            }
-            .into());
-        }
-        let settle = self.settings.settle.clone();
-        let start = Instant::now();
-        let deadline = start + settle.deadline;
-        let connects_before = self.stats.connects;
-        let mut consecutive = 0;
-        let mut polls = 0;
-        let mut last_error_deg = f64::INFINITY;
-        let mut last_in_motion = true;
+        let mut settling = Settling::start(
+            target_deg,
+            self.limits.axis_count(),
+            &self.settings.settle,
+            self.stats.connects,
+        )?;
         loop {
-            if Instant::now() >= deadline {
+            if settling.past_deadline() {
                 let stop = self.stop_outcome().await;
-                return Err(RobotError::SettleDeadline {
-                    deadline_ms: settle.deadline.as_millis() as u64,
-                    max_error_deg: last_error_deg,
-                    in_motion: last_in_motion,
-                    stop,
-                });
+                return Err(settling.deadline_error(stop));
             }
             let state = self.state().await?;
-            polls += 1;
             if let Some(reason) = NotReady::of_controller(&state) {
                 let stop = self.stop_outcome().await;
                 return Err(RobotError::FaultDuringMove {
@@ -488,28 +473,11 @@ impl<C: Connector> RobotClient<C> {
                 });
             }
             let joints_deg = self.read_joints().await?;
-            let max_error_deg = joints_deg
-                .iter()
-                .zip(target_deg)
-                .map(|(j, t)| (j - t).abs())
-                .fold(0.0, f64::max);
-            last_error_deg = max_error_deg;
-            last_in_motion = state.in_motion;
-            if !state.in_motion && max_error_deg <= settle.tolerance_deg {
-                consecutive += 1;
-                if consecutive >= settle.consecutive_reads {
-                    return Ok(SettleReport {
-                        polls,
-                        elapsed: start.elapsed(),
-                        max_error_deg,
-                        joints_deg,
-                        reconnects: self.stats.connects.saturating_sub(connects_before),
-                    });
-                }
-            } else {
-                consecutive = 0;
+            if settling.arrived(&joints_deg, state.in_motion) {
+                return Ok(settling.report(joints_deg, self.stats.connects));
             }
-            sleep_until((Instant::now() + settle.poll_interval).min(deadline)).await;
+            let poll_interval = settling.settle().poll_interval;
+            sleep_until((Instant::now() + poll_interval).min(settling.deadline())).await;
         }
     }
 }
@@ -528,28 +496,4 @@ fn unexpected(verb: &'static str, reply: Reply) -> RobotError {
     }
 }
 
-impl<C: Connector> RobotController for RobotClient<C> {
-    async fn identify(&mut self) -> Result<Identity, RobotError> {
-        RobotClient::identify(self).await
-    }
-
-    async fn state(&mut self) -> Result<ControllerState, RobotError> {
-        RobotClient::state(self).await
-    }
-
-    async fn read_joints(&mut self) -> Result<Vec<f64>, RobotError> {
-        RobotClient::read_joints(self).await
-    }
-
-    async fn move_to(&mut self, target: &MoveTarget) -> Result<(), RobotError> {
-        RobotClient::move_to(self, target).await
-    }
-
-    async fn wait_settled(&mut self, target_deg: &[f64]) -> Result<SettleReport, RobotError> {
-        RobotClient::wait_settled(self, target_deg).await
-    }
-
-    async fn stop(&mut self) -> Result<(), RobotError> {
-        RobotClient::stop(self).await
-    }
-}
+crate::devices::robot::robot_controller_by_inherent_methods!(impl<C: Connector> for RobotClient<C>);

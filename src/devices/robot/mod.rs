@@ -18,6 +18,8 @@
 //! - [`config`]: [`config::RobotLinkConfig`] (serde) and the validated [`config::Backoff`].
 //! - [`limits`]: [`limits::MotionLimits`], checked before any move is sent.
 //! - [`client`]: timeouts, retries of safe requests, reconnection, move completion.
+//! - [`settle`]: the bookkeeping of `wait_settled` every link shares (deadline, consecutive
+//!   reads at the target, the report).
 //! - [`error`]: the error type, [`error::RobotError`].
 //! - [`any`]: [`AnyRobot`], the link a configuration names, dispatching to its protocol.
 //! - [`simple_message`]: ROS-Industrial simple_message (ABB, Fanuc, Motoman, Stäubli server
@@ -33,6 +35,7 @@ pub mod crc;
 pub mod error;
 pub mod limits;
 pub mod message;
+pub mod settle;
 pub mod simple_message;
 pub mod transport;
 pub mod ur;
@@ -89,3 +92,55 @@ pub trait RobotController: Send {
         }
     }
 }
+
+/// Implements [`RobotController`] for a link whose inherent methods of the same names already
+/// do the work (each link also offers them without the trait in scope): one forwarding impl
+/// instead of one per link. `robot_controller_by_inherent_methods!(Type)`, or with generics
+/// `robot_controller_by_inherent_methods!(impl<C: Bound> for Type<C>)`.
+macro_rules! robot_controller_by_inherent_methods {
+    (impl<$g:ident: $bound:path> for $ty:ty) => {
+        $crate::devices::robot::robot_controller_by_inherent_methods!(@impl [<$g: $bound>] $ty);
+    };
+    ($ty:ty) => {
+        $crate::devices::robot::robot_controller_by_inherent_methods!(@impl [] $ty);
+    };
+    (@impl [$($generics:tt)*] $ty:ty) => {
+        impl $($generics)* $crate::devices::robot::RobotController for $ty {
+            async fn identify(
+                &mut self,
+            ) -> Result<$crate::devices::robot::Identity, $crate::devices::robot::RobotError> {
+                <$ty>::identify(self).await
+            }
+
+            async fn state(
+                &mut self,
+            ) -> Result<$crate::devices::robot::ControllerState, $crate::devices::robot::RobotError>
+            {
+                <$ty>::state(self).await
+            }
+
+            async fn read_joints(&mut self) -> Result<Vec<f64>, $crate::devices::robot::RobotError> {
+                <$ty>::read_joints(self).await
+            }
+
+            async fn move_to(
+                &mut self,
+                target: &$crate::devices::robot::MoveTarget,
+            ) -> Result<(), $crate::devices::robot::RobotError> {
+                <$ty>::move_to(self, target).await
+            }
+
+            async fn wait_settled(
+                &mut self,
+                target_deg: &[f64],
+            ) -> Result<$crate::devices::robot::SettleReport, $crate::devices::robot::RobotError> {
+                <$ty>::wait_settled(self, target_deg).await
+            }
+
+            async fn stop(&mut self) -> Result<(), $crate::devices::robot::RobotError> {
+                <$ty>::stop(self).await
+            }
+        }
+    };
+}
+pub(crate) use robot_controller_by_inherent_methods;

@@ -28,7 +28,8 @@ use crate::devices::robot::config::{ClientSettings, ConfigError, RobotLinkConfig
 use crate::devices::robot::error::{NotReady, RobotError, StopOutcome};
 use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
 use crate::devices::robot::message::{ControllerState, Identity};
-use crate::devices::robot::{LinkConfig, RobotController};
+use crate::devices::robot::settle::Settling;
+use crate::devices::robot::LinkConfig;
 use futures::{SinkExt, StreamExt};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -605,33 +606,18 @@ impl UrClient {
 
     /// Polls RTDE packages until settled at `target_deg`; see the module doc.
     pub async fn wait_settled(&mut self, target_deg: &[f64]) -> Result<SettleReport, RobotError> {
-        if target_deg.len() != self.limits.axis_count() {
-            return Err(LimitError::JointCount {
-                expected: self.limits.axis_count(),
-                got: target_deg.len(),
-            }
-            .into());
-        }
-        let settle = self.settings.settle.clone();
-        let start = Instant::now();
-        let deadline = start + settle.deadline;
-        let connects_before = self.stats.connects;
-        let mut consecutive = 0;
-        let mut polls = 0;
-        let mut last_error_deg = f64::INFINITY;
-        let mut last_in_motion = true;
+        let mut settling = Settling::start(
+            target_deg,
+            self.limits.axis_count(),
+            &self.settings.settle,
+            self.stats.connects,
+        )?;
         loop {
-            if Instant::now() >= deadline {
+            if settling.past_deadline() {
                 let stop = self.stop_outcome().await;
-                return Err(RobotError::SettleDeadline {
-                    deadline_ms: settle.deadline.as_millis() as u64,
-                    max_error_deg: last_error_deg,
-                    in_motion: last_in_motion,
-                    stop,
-                });
+                return Err(settling.deadline_error(stop));
             }
             let (_, state) = self.fresh_state().await?;
-            polls += 1;
             let controller = state.controller_state(self.config.standstill_deg_s);
             if let Some(reason) = NotReady::of_controller(&controller) {
                 let stop = self.stop_outcome().await;
@@ -642,27 +628,8 @@ impl UrClient {
                 });
             }
             let joints_deg = state.actual_q_deg();
-            let max_error_deg = joints_deg
-                .iter()
-                .zip(target_deg)
-                .map(|(j, t)| (j - t).abs())
-                .fold(0.0, f64::max);
-            last_error_deg = max_error_deg;
-            last_in_motion = controller.in_motion;
-            // NaN errors never count as arrived.
-            if !controller.in_motion && max_error_deg <= settle.tolerance_deg {
-                consecutive += 1;
-                if consecutive >= settle.consecutive_reads {
-                    return Ok(SettleReport {
-                        polls,
-                        elapsed: start.elapsed(),
-                        max_error_deg,
-                        joints_deg,
-                        reconnects: self.stats.connects.saturating_sub(connects_before),
-                    });
-                }
-            } else {
-                consecutive = 0;
+            if settling.arrived(&joints_deg, controller.in_motion) {
+                return Ok(settling.report(joints_deg, self.stats.connects));
             }
         }
     }
@@ -736,28 +703,4 @@ async fn read_feed(
     }
 }
 
-impl RobotController for UrClient {
-    async fn identify(&mut self) -> Result<Identity, RobotError> {
-        UrClient::identify(self).await
-    }
-
-    async fn state(&mut self) -> Result<ControllerState, RobotError> {
-        UrClient::state(self).await
-    }
-
-    async fn read_joints(&mut self) -> Result<Vec<f64>, RobotError> {
-        UrClient::read_joints(self).await
-    }
-
-    async fn move_to(&mut self, target: &MoveTarget) -> Result<(), RobotError> {
-        UrClient::move_to(self, target).await
-    }
-
-    async fn wait_settled(&mut self, target_deg: &[f64]) -> Result<SettleReport, RobotError> {
-        UrClient::wait_settled(self, target_deg).await
-    }
-
-    async fn stop(&mut self) -> Result<(), RobotError> {
-        UrClient::stop(self).await
-    }
-}
+crate::devices::robot::robot_controller_by_inherent_methods!(UrClient);
