@@ -161,11 +161,11 @@ async fn a_protective_stop_during_the_move_is_a_fault_and_stopj_is_sent() {
     match err {
         RobotError::FaultDuringMove { reason, stop, .. } => {
             assert_eq!(reason, NotReady::Fault(1003));
-            assert_eq!(stop, scpcal::devices::robot::StopOutcome::Acknowledged);
+            assert_eq!(stop, scpcal::devices::robot::StopOutcome::Written);
         }
         other => panic!("{other}"),
     }
-    // The secondary interface has no acknowledgement: "Acknowledged" means stopj was written, and
+    // The secondary interface has no acknowledgement: `Written` means stopj was written, and
     // the mock runs it a moment later (this raced under load in CI).
     let (ur_mock, robot) = (rig.ur.clone(), rig.robot.clone());
     bounded("stopj received and run", async move {
@@ -280,7 +280,8 @@ async fn a_move_that_never_settles_hits_the_deadline_and_is_stopped() {
         .await
         .unwrap_err();
     assert!(matches!(err, RobotError::SettleDeadline { .. }), "{err}");
-    // The stop program is "acknowledged" once written; the controller runs it a moment later.
+    // The stop program is only written (`StopOutcome::Written`); the controller runs it a
+    // moment later.
     let robot = rig.robot.clone();
     bounded("stopj halts it", async move {
         while robot.with_state(|s| s.in_motion()) {

@@ -56,7 +56,8 @@ pub async fn move_to_pose<R: RobotController, S>(
         Ok(_) => *own = None,
         Err(e) => match after_failed_settle(&e) {
             None => {
-                // The implementation's own STOP was acknowledged: nothing is left moving.
+                // The implementation's own STOP was acknowledged (or, to a controller that
+                // answers nothing, written): nothing is left moving.
                 *own = None;
                 return health.robot(Err(e));
             }

@@ -56,14 +56,15 @@ pub fn move_may_be_on_its_way(e: &RobotError) -> bool {
 }
 
 /// What a failed `wait_settled` leaves behind, after a MOVE the controller accepted: nothing
-/// when the implementation's own STOP was acknowledged (or the joint target was refused before
-/// any wait); else the motion is still the daemon's.
+/// when the implementation's own STOP was acknowledged, or written to a controller that
+/// acknowledges nothing (UR), or when the joint target was refused before any wait; else the
+/// motion is still the daemon's.
 pub fn after_failed_settle(e: &RobotError) -> Option<Outstanding> {
     use crate::devices::robot::StopOutcome;
     match e {
         RobotError::SettleDeadline { stop, .. } | RobotError::FaultDuringMove { stop, .. } => {
             match stop {
-                StopOutcome::Acknowledged => None,
+                StopOutcome::Acknowledged | StopOutcome::Written => None,
                 StopOutcome::Failed(why) => {
                     Some(Outstanding::StopNotDelivered { error: why.clone() })
                 }

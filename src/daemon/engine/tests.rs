@@ -178,6 +178,7 @@ mod motion {
             after_failed_settle(&deadline(StopOutcome::Acknowledged)),
             None
         );
+        assert_eq!(after_failed_settle(&deadline(StopOutcome::Written)), None);
         assert!(matches!(
             after_failed_settle(&deadline(StopOutcome::Failed("no reply".into()))),
             Some(Outstanding::StopNotDelivered { error }) if error == "no reply"

@@ -133,7 +133,12 @@ impl fmt::Display for NotReady {
 /// Whether the STOP that followed a failed move got through.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StopOutcome {
+    /// The controller answered the STOP (the line protocol's `OK`, a simple_message reply).
     Acknowledged,
+    /// The STOP was written to the controller, which answers nothing: Universal Robots'
+    /// secondary interface takes a URScript program (`stopj`) and sends no acknowledgement
+    /// (`protocol/ur.md`, "STOP"). As far as the host can know, it got through.
+    Written,
     Failed(String),
 }
 
@@ -141,6 +146,9 @@ impl fmt::Display for StopOutcome {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StopOutcome::Acknowledged => f.write_str("STOP was acknowledged"),
+            StopOutcome::Written => {
+                f.write_str("STOP was written (the controller acknowledges nothing)")
+            }
             StopOutcome::Failed(why) => write!(f, "STOP could not be delivered: {why}"),
         }
     }

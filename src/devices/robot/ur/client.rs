@@ -640,9 +640,10 @@ impl UrClient {
         self.send_program(&program).await.map(drop)
     }
 
+    /// The secondary interface answers nothing, so a STOP that went out is only `Written`.
     async fn stop_outcome(&mut self) -> StopOutcome {
         match self.stop().await {
-            Ok(()) => StopOutcome::Acknowledged,
+            Ok(()) => StopOutcome::Written,
             Err(e) => StopOutcome::Failed(e.to_string()),
         }
     }
