@@ -51,6 +51,14 @@ fn mock() -> MockRobot {
     })
 }
 
+/// A mock slow enough (100 deg/s at 100 %) for a fault to land mid-move.
+fn slow_mock() -> MockRobot {
+    MockRobot::new(MockRobotConfig {
+        max_joint_speed_deg_s: 100.0,
+        ..MockRobotConfig::default()
+    })
+}
+
 fn tcp_client(addr: std::net::SocketAddr) -> RobotClient<TcpConnector> {
     RobotClient::new(
         TcpConnector {
@@ -324,10 +332,7 @@ async fn a_crc_error_is_counted_and_the_read_is_retried() {
 
 #[tokio::test]
 async fn an_estop_during_a_move_stops_and_reports() {
-    let robot = MockRobot::new(MockRobotConfig {
-        max_joint_speed_deg_s: 100.0,
-        ..MockRobotConfig::default()
-    });
+    let robot = slow_mock();
     let server = robot.serve_tcp().await.unwrap();
     let mut client = tcp_client(server.addr());
     robot.faults(|f| f.estop_during_next_move = Some(Duration::from_millis(40)));
@@ -349,10 +354,7 @@ async fn an_estop_during_a_move_stops_and_reports() {
 
 #[tokio::test]
 async fn a_fault_appearing_mid_move_stops_and_reports_the_code() {
-    let robot = MockRobot::new(MockRobotConfig {
-        max_joint_speed_deg_s: 100.0,
-        ..MockRobotConfig::default()
-    });
+    let robot = slow_mock();
     let server = robot.serve_tcp().await.unwrap();
     let mut client = tcp_client(server.addr());
     let target = target_near_home(&robot);

@@ -117,6 +117,32 @@ async fn estop_during_a_move_is_stopped_reported_and_refuses_the_next(profile: P
     assert_eq!(r.robot.counters().moves_received, 1, "{profile:?}");
 }
 
+/// Silence on the state socket while settling: a lost link (STOP tried), and once the
+/// server talks again the client reads the state; the caller checks what was sent.
+async fn silence_while_settling_is_a_lost_link(profile: Profile) -> Rig {
+    let mut r = rig(profile, 50.0, 10_000).await;
+    r.client.move_to(&target(20.0)).await.unwrap();
+    r.robot.faults(|f| f.silent = true);
+    let err = r
+        .client
+        .wait_settled(&target(20.0).joints_deg)
+        .await
+        .unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, RobotError::Disconnected { .. }),
+        "{profile:?}: {text}"
+    );
+    assert!(
+        text.contains("no state message within 200 ms"),
+        "{profile:?}: {text}"
+    );
+    assert!(text.contains("STOP"), "{profile:?}: {text}");
+    r.robot.faults(|f| f.silent = false);
+    r.client.state().await.unwrap();
+    r
+}
+
 /// A motion that never settles: the deadline, then an acknowledged STOP, and the arm at rest.
 async fn never_settling_hits_the_deadline_and_is_stopped(profile: Profile) {
     let mut r = rig(profile, 500.0, 600).await;
@@ -175,21 +201,8 @@ async fn staubli_estop_during_a_move_sends_stop_and_reports_the_fault() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn abb_silence_on_the_state_socket_is_a_lost_link_and_nothing_is_resent() {
-    let mut r = rig(Profile::Abb, 50.0, 10_000).await;
-    r.client.move_to(&target(20.0)).await.unwrap();
-    r.robot.faults(|f| f.silent = true);
-    let err = r
-        .client
-        .wait_settled(&target(20.0).joints_deg)
-        .await
-        .unwrap_err();
-    let text = err.to_string();
-    assert!(matches!(err, RobotError::Disconnected { .. }), "{text}");
-    assert!(text.contains("no state message within 200 ms"), "{text}");
-    assert!(text.contains("STOP"), "{text}");
-    r.robot.faults(|f| f.silent = false);
-    // Back: the client reads the state again, and the move was not sent a second time.
-    r.client.state().await.unwrap();
+    let r = silence_while_settling_is_a_lost_link(Profile::Abb).await;
+    // The move was not sent a second time.
     let moves = r.robot.received_moves();
     assert_eq!(
         moves.len(),
@@ -256,19 +269,7 @@ async fn fanuc_runs_the_same_faults_with_the_same_outcomes() {
     estop_during_a_move_is_stopped_reported_and_refuses_the_next(Profile::Fanuc).await;
 
     // Silence on the state socket while settling: a lost link, and the point is not resent.
-    let mut r = rig(Profile::Fanuc, 50.0, 10_000).await;
-    r.client.move_to(&target(20.0)).await.unwrap();
-    r.robot.faults(|f| f.silent = true);
-    let err = r
-        .client
-        .wait_settled(&target(20.0).joints_deg)
-        .await
-        .unwrap_err();
-    let text = err.to_string();
-    assert!(matches!(err, RobotError::Disconnected { .. }), "{text}");
-    assert!(text.contains("no state message within 200 ms"), "{text}");
-    r.robot.faults(|f| f.silent = false);
-    r.client.state().await.unwrap();
+    let r = silence_while_settling_is_a_lost_link(Profile::Fanuc).await;
     assert_eq!(r.robot.counters().moves_received, 1, "not sent again");
 
     // Never settling: the deadline, then an acknowledged STOP, and the arm at rest.
