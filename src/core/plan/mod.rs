@@ -16,7 +16,9 @@
 //! - [`point_plan`]: the `scp-and-kinematics` objective inside the planner: the selection
 //!   minimising the point error over the configured workspace, and the campaign size that
 //!   reaches `target_point_error_mm`.
-//! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection.
+//! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection;
+//!   its settings (`options`) and request (`request`) apart from the candidate draw (`draw`),
+//!   the SCP criterion's design space (`scp_design`) and the selection and plan (`prepared`).
 pub mod candidates;
 pub mod design;
 pub mod planner;
