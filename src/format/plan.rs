@@ -54,6 +54,12 @@ pub struct PlanFile {
 pub struct PointErrorEntry {
     pub workspace_poses: usize,
     pub workspace_points_per_pose: usize,
+    /// How many of `workspace_poses` are scan poses drawn in `[plan.workspace_box]` and
+    /// reached, of how many drawn (both 0 without a box; absent in older files).
+    #[serde(default)]
+    pub workspace_from_box: usize,
+    #[serde(default)]
+    pub workspace_box_drawn: usize,
     /// The whole plan.
     pub predicted_mm: f64,
     /// The same poses with only the SCP identified.
@@ -265,6 +271,8 @@ impl PlanFile {
             point_error: plan.point_error.as_ref().map(|e| PointErrorEntry {
                 workspace_poses: e.workspace_poses,
                 workspace_points_per_pose: e.workspace_points,
+                workspace_from_box: e.workspace_from_box,
+                workspace_box_drawn: e.workspace_box_drawn,
                 predicted_mm: e.predicted_mm,
                 scp_only_mm: e.scp_only_mm,
                 target_point_error_mm: e.target_mm,

@@ -16,6 +16,8 @@
 //! - [`point_plan`]: the `scp-and-kinematics` objective inside the planner: the selection
 //!   minimising the point error over the configured workspace, and the campaign size that
 //!   reaches `target_point_error_mm`.
+//! - [`workspace`]: the `scp-and-kinematics` workspace as a box in the base frame: scan poses
+//!   drawn in it and reached by inverse kinematics from the taught poses.
 //! - [`planner`]: the whole pipeline ([`plan`]), and [`Prepared`] to evaluate any selection;
 //!   its settings (`options`) and request (`request`) apart from the candidate draw (`draw`),
 //!   the SCP criterion's design space (`scp_design`) and the selection and plan (`prepared`).
@@ -27,6 +29,7 @@ pub mod point_plan;
 pub mod predict;
 pub mod viewpoints;
 pub mod whole_arm;
+pub mod workspace;
 
 pub use design::Criterion;
 pub use planner::{

@@ -4,14 +4,16 @@
 //! the jig's holes when the jig is estimated), not a sum of variances of unlike parameters;
 //! and the plan says how many placements and poses reach `target_point_error_mm`.
 //!
-//! The workspace is a list of joint readings where the cell scans (`[plan]
-//! workspace_poses_deg`; absent: every placement's fixed poses, the taught ones) and points of
-//! the sheet measured at each (`workspace_points_yz_mm`; absent: three across the middle of the
+//! The workspace is a list of joint readings where the cell scans: `[plan]
+//! workspace_poses_deg`, and the reachable scan poses drawn in `[plan.workspace_box]`
+//! ([`super::workspace`]), both when both are given; neither: every placement's fixed poses,
+//! the taught ones. Points of the sheet are measured at each (`workspace_points_yz_mm`; absent: three across the middle of the
 //! field of view at mid stand-off).
 
 use super::planner::PlanRequest;
 use super::point_error::{ModelSpec, PointErrorError, PointErrorModel, Workspace};
 use super::whole_arm::{curve, design_with_totals, full_model, CampaignSize};
+use super::workspace::{box_poses, BoxContext, WorkspaceBoxError};
 use crate::core::identify::ml::MlState;
 use crate::core::identify::ParamId;
 
@@ -21,6 +23,10 @@ pub struct PointErrorPlan {
     /// Configurations and sheet points per configuration of the workspace.
     pub workspace_poses: usize,
     pub workspace_points: usize,
+    /// How many of `workspace_poses` were drawn in `[plan.workspace_box]` and reached, of how
+    /// many drawn (both 0 without a box).
+    pub workspace_from_box: usize,
+    pub workspace_box_drawn: usize,
     /// Predicted RMS point error over the workspace after the best rigid alignment, the whole
     /// plan, SCP and every DH parameter (MAP) identified.
     pub predicted_mm: f64,
@@ -40,23 +46,55 @@ pub struct PointErrorPlan {
 pub struct PointErrorSetup {
     model: PointErrorModel,
     spec: ModelSpec,
+    workspace: PlanWorkspace,
 }
 
 fn radians(q: &[f64]) -> Vec<f64> {
     q.iter().map(|v| v.to_radians()).collect()
 }
 
-/// The workspace of a request.
-fn workspace(req: &PlanRequest) -> Workspace {
+/// The workspace of a request, and how much of it the box gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanWorkspace {
+    pub workspace: Workspace,
+    /// Configurations drawn in `[plan.workspace_box]` and reached (0 without a box).
+    pub from_box: usize,
+    /// Scan poses drawn in the box (0 without a box).
+    pub box_drawn: usize,
+}
+
+/// The workspace of a request: `workspace_poses_deg`, then the box's reachable scan poses;
+/// neither given, every placement's fixed poses.
+pub fn plan_workspace(req: &PlanRequest) -> Result<PlanWorkspace, WorkspaceBoxError> {
     let o = &req.options;
-    let configs_rad = if o.workspace_poses_deg.is_empty() {
-        req.placements
+    let mut configs_rad: Vec<Vec<f64>> = o.workspace_poses_deg.iter().map(|q| radians(q)).collect();
+    let (mut from_box, mut box_drawn) = (0, 0);
+    if let Some(b) = &o.workspace_box {
+        let starts: Vec<Vec<f64>> = req
+            .placements
+            .iter()
+            .map(|p| p.taught_rad.clone())
+            .collect();
+        let ctx = BoxContext {
+            robot: &req.robot,
+            t_flange_sensor: &req.t_flange_sensor.to_isometry(),
+            fov: &req.fov,
+            starts_rad: &starts,
+            joint_min_rad: &req.joint_min_rad,
+            joint_max_rad: &req.joint_max_rad,
+        };
+        let drawn = box_poses(&ctx, b)?;
+        from_box = drawn.configs_rad.len();
+        box_drawn = drawn.drawn;
+        configs_rad.extend(drawn.configs_rad);
+    }
+    if configs_rad.is_empty() {
+        configs_rad = req
+            .placements
             .iter()
             .flat_map(|p| p.fixed_rad.iter().cloned())
-            .collect()
-    } else {
-        o.workspace_poses_deg.iter().map(|q| radians(q)).collect()
-    };
+            .collect();
+    }
     let points_in_sensor = if o.workspace_points_yz_mm.is_empty() {
         let z = 0.5 * (req.fov.z_min_mm + req.fov.z_max_mm);
         let y = 0.5 * req.fov.y_half_width_mm;
@@ -67,10 +105,14 @@ fn workspace(req: &PlanRequest) -> Workspace {
             .map(|[y, z]| [0.0, *y, *z])
             .collect()
     };
-    Workspace {
-        configs_rad,
-        points_in_sensor,
-    }
+    Ok(PlanWorkspace {
+        workspace: Workspace {
+            configs_rad,
+            points_in_sensor,
+        },
+        from_box,
+        box_drawn,
+    })
 }
 
 fn fixed_of(req: &PlanRequest) -> Vec<Vec<Vec<f64>>> {
@@ -79,14 +121,21 @@ fn fixed_of(req: &PlanRequest) -> Vec<Vec<Vec<f64>>> {
 
 impl PointErrorSetup {
     /// `state`: the nominal robot, SCP and jig, and the placements' jig poses.
+    /// `workspace`: [`plan_workspace`] of `req`.
     pub fn new(
         req: &PlanRequest,
         state: &MlState,
         names: &[String],
+        workspace: PlanWorkspace,
     ) -> Result<PointErrorSetup, PointErrorError> {
-        let model = PointErrorModel::new(state, names, req.noise, &req.priors, &workspace(req))?;
+        let model =
+            PointErrorModel::new(state, names, req.noise, &req.priors, &workspace.workspace)?;
         let spec = full_model(&model, req.estimate_jig);
-        Ok(PointErrorSetup { model, spec })
+        Ok(PointErrorSetup {
+            model,
+            spec,
+            workspace,
+        })
     }
 
     /// The chosen candidates per placement (indices into `candidates[p]`, in the order chosen).
@@ -140,10 +189,12 @@ impl PointErrorSetup {
                 .min_by_key(|c| (c.placements * c.poses_per_placement, c.placements))
                 .copied()
         });
-        let w = workspace(req);
+        let w = &self.workspace;
         Ok(PointErrorPlan {
-            workspace_poses: w.configs_rad.len(),
-            workspace_points: w.points_in_sensor.len(),
+            workspace_poses: w.workspace.configs_rad.len(),
+            workspace_points: w.workspace.points_in_sensor.len(),
+            workspace_from_box: w.from_box,
+            workspace_box_drawn: w.box_drawn,
             predicted_mm,
             scp_only_mm,
             target_mm,

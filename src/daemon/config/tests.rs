@@ -183,3 +183,126 @@ fn kinematics_priors_and_whole_arm_placements() {
         err(&other_name)
     );
 }
+
+/// The box around where the example's default campaign's taught poses put the sheet's middle
+/// (its `[plan.workspace_box]` table), grown by `half_mm`, and the example with it.
+fn with_box(half_mm: f64, offset_mm: f64) -> (String, crate::core::plan::workspace::WorkspaceBox) {
+    use crate::core::plan::workspace::{sheet_middle_in_base, WorkspaceBox};
+    use crate::core::pose::Pose6;
+    let s = parse(EXAMPLE, "t.toml").unwrap();
+    let t_flange_sensor = s.t_flange_sensor_nominal.to_isometry();
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    let mut first = None;
+    for p in &s.campaigns["default"] {
+        let PoseSource::Explicit(poses) = &p.poses else {
+            panic!("the example's default campaign lists its poses");
+        };
+        let q: Vec<f64> = poses[0].iter().map(|v| v.to_radians()).collect();
+        let m = sheet_middle_in_base(&s.robot_nominal, &t_flange_sensor, &s.fov, &q).unwrap();
+        for k in 0..3 {
+            lo[k] = lo[k].min(m[k] - half_mm + offset_mm);
+            hi[k] = hi[k].max(m[k] + half_mm + offset_mm);
+        }
+        first.get_or_insert_with(|| {
+            Pose6::from_isometry(&(s.robot_nominal.t_base_flange(&q).unwrap() * t_flange_sensor))
+        });
+    }
+    let r = first.unwrap();
+    let b = WorkspaceBox {
+        min_mm: lo,
+        max_mm: hi,
+        sensor_rxyz_deg: [r.rx, r.ry, r.rz],
+        tilt_deg: 10.0,
+        poses: 30,
+        seed: 3,
+    };
+    let table = format!(
+        "[plan.workspace_box]\nmin_mm = {:?}\nmax_mm = {:?}\nsensor_rxyz_deg = {:?}\ntilt_deg = 10.0\nposes = 30\nseed = 3\n\n[campaign]\n",
+        b.min_mm, b.max_mm, b.sensor_rxyz_deg
+    );
+    (EXAMPLE.replacen("[campaign]\n", &table, 1), b)
+}
+
+#[test]
+fn a_workspace_box_round_trips_and_an_unreachable_or_inverted_one_is_refused_by_name() {
+    let (text, b) = with_box(40.0, 0.0);
+    let s = parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.plan.workspace_box.as_ref(), Some(&b));
+    // The file as written, written back and read again, is the same.
+    let raw: RawConfig = toml::from_str(&text).unwrap();
+    let again: RawConfig = toml::from_str(&toml::to_string(&raw).unwrap()).unwrap();
+    assert_eq!(again.plan, raw.plan);
+    // Defaults: tilt 15 degrees, 60 poses, seed 0.
+    let short = text.replacen("tilt_deg = 10.0\nposes = 30\nseed = 3\n", "", 1);
+    let s = parse(&short, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    let d = s.plan.workspace_box.unwrap();
+    assert_eq!((d.tilt_deg, d.poses, d.seed), (15.0, 60, 0));
+
+    let (far, _) = with_box(40.0, 4000.0);
+    let e = err(&far);
+    assert!(
+        e.contains("plan.workspace_box: only 0 of 30 scan poses"),
+        "{e}"
+    );
+    assert!(e.contains("move the box"), "{e}");
+    let line = far
+        .lines()
+        .position(|l| l == "[plan.workspace_box]")
+        .unwrap()
+        + 1;
+    assert!(e.starts_with(&format!("t.toml:{line}:")), "{e}");
+
+    let inverted = text.replacen(
+        &format!("max_mm = {:?}", b.max_mm),
+        &format!(
+            "max_mm = {:?}",
+            [b.max_mm[0], b.min_mm[1] - 1.0, b.max_mm[2]]
+        ),
+        1,
+    );
+    let e = err(&inverted);
+    assert!(
+        e.contains("plan.workspace_box.max_mm: the box is inverted: y"),
+        "{e}"
+    );
+}
+
+#[test]
+fn viewpoint_ranges_are_read_and_bad_ones_refused_with_the_reason() {
+    use crate::core::plan::viewpoints::ViewpointRanges;
+    let s = parse(EXAMPLE, "t.toml").unwrap();
+    assert_eq!(s.plan.viewpoints, ViewpointRanges::default());
+    let text = EXAMPLE.replacen(
+        "[campaign]\n",
+        "[plan.viewpoints]\nstandoff_mm = [180.0, 260.0]\nyaw_deg = 10.0\n\n[campaign]\n",
+        1,
+    );
+    let s = parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.plan.viewpoints.standoff_mm, Some([180.0, 260.0]));
+    assert_eq!(s.plan.viewpoints.yaw_deg, 10.0);
+    assert_eq!(
+        s.plan.viewpoints.height_fraction,
+        ViewpointRanges::default().height_fraction
+    );
+    let bad = EXAMPLE.replacen(
+        "[campaign]\n",
+        "[plan.viewpoints]\nheight_fraction = [0.8, 0.2]\n\n[campaign]\n",
+        1,
+    );
+    let e = err(&bad);
+    assert!(
+        e.contains("plan.viewpoints: ") && e.contains("fractions"),
+        "{e}"
+    );
+    let bad = EXAMPLE.replacen(
+        "[campaign]\n",
+        "[plan.viewpoints]\nstandoff_mm = [300.0, 200.0]\n\n[campaign]\n",
+        1,
+    );
+    assert!(
+        err(&bad).contains("standoff_mm must be 0 < lo <= hi"),
+        "{}",
+        err(&bad)
+    );
+}

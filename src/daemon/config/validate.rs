@@ -4,12 +4,15 @@
 use super::campaigns::campaign_from_raw;
 use super::field_path::{finite, key, FieldPath, PathSeg, Problem};
 use super::raw::{RawConfig, RawEstimator, RawJig};
-use super::settings::Settings;
+use super::settings::{PlacementSettings, PoseSource, Settings};
 use super::{KinematicsMode, Method};
+use crate::core::fov::SensorFov;
 use crate::core::identify::ml::RobustLoss;
 use crate::core::identify::prior::{PriorError, PriorOptions};
 use crate::core::identify::ParamId;
 use crate::core::jig::{Jig, JigError};
+use crate::core::plan::workspace::{box_poses, BoxContext, WorkspaceBox, WorkspaceBoxError};
+use crate::core::pose::PoseParams;
 use crate::core::pose::POSE_CONVENTION;
 use crate::core::robot::{DhJoint, RobotModel};
 use crate::devices::robot::{AnyRobot, MotionLimits};
@@ -253,9 +256,11 @@ impl Settings {
                 ));
             }
         }
-        raw.plan
-            .validate()
-            .map_err(|m| (FieldPath::at(&[key("plan")]), m.to_string()))?;
+        raw.plan.validate().map_err(|e| {
+            let mut path = vec![key("plan")];
+            path.extend(e.field.split('.').map(key));
+            (FieldPath(path), e.message)
+        })?;
         if !(raw.campaign.max_h1_disagreement_mm.is_finite()
             && raw.campaign.max_h1_disagreement_mm > 0.0)
         {
@@ -312,6 +317,18 @@ impl Settings {
             ));
         }
 
+        if let Some(b) = &raw.plan.workspace_box {
+            let taught = default_campaign_taught_rad(&campaigns[&raw.campaign.default]);
+            check_workspace_box(
+                b,
+                &robot_nominal,
+                &raw.sensor.nominal.to_params(),
+                &raw.sensor.fov,
+                &taught,
+                &limits,
+            )?;
+        }
+
         Ok(Settings {
             robot_nominal,
             limits,
@@ -350,5 +367,51 @@ fn jig_from_raw(raw: &RawJig) -> Result<Jig, Problem> {
             JigError::BadString(id) => FieldPath::at(&[key("jig"), key("strings"), key(id.key())]),
         };
         (field, e.to_string())
+    })
+}
+
+/// The taught pose of every placement of a campaign (an explicit list's first pose), radians.
+fn default_campaign_taught_rad(placements: &[PlacementSettings]) -> Vec<Vec<f64>> {
+    placements
+        .iter()
+        .filter_map(|p| match &p.poses {
+            PoseSource::Explicit(poses) => poses.first().cloned(),
+            PoseSource::Generated(g) => Some(g.taught_deg.clone()),
+        })
+        .map(|q| q.iter().map(|v| v.to_radians()).collect())
+        .collect()
+}
+
+/// `[plan.workspace_box]` must be mostly reachable from the default campaign's taught poses
+/// (the planner draws it again from the planned campaign's, and refuses it the same way).
+fn check_workspace_box(
+    b: &WorkspaceBox,
+    robot: &RobotModel,
+    t_flange_sensor: &PoseParams,
+    fov: &SensorFov,
+    taught_rad: &[Vec<f64>],
+    limits: &MotionLimits,
+) -> Result<(), Problem> {
+    let rad = |v: &[f64]| v.iter().map(|d| d.to_radians()).collect::<Vec<f64>>();
+    let ctx = BoxContext {
+        robot,
+        t_flange_sensor: &t_flange_sensor.to_isometry(),
+        fov,
+        starts_rad: taught_rad,
+        joint_min_rad: &rad(&limits.joint_min_deg),
+        joint_max_rad: &rad(&limits.joint_max_deg),
+    };
+    box_poses(&ctx, b).map(|_| ()).map_err(|e| {
+        let path = match &e {
+            WorkspaceBoxError::Invalid { field, .. } => {
+                vec![key("plan"), key("workspace_box"), key(field)]
+            }
+            WorkspaceBoxError::Unreachable { .. } => vec![key("plan"), key("workspace_box")],
+        };
+        let message = match e {
+            WorkspaceBoxError::Invalid { message, .. } => message,
+            other => other.to_string(),
+        };
+        (FieldPath(path), message)
     })
 }

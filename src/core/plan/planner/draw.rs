@@ -3,7 +3,7 @@
 //! ([`super::super::viewpoints`]), each placement from its own seed.
 
 use super::super::candidates::{draw_candidates, CandidateSettings};
-use super::super::viewpoints::{draw_viewpoints, ViewpointContext, ViewpointRanges};
+use super::super::viewpoints::{draw_viewpoints, ViewpointContext};
 use super::request::{placement_error, PlacementRequest, PlanError, PlanRequest};
 use crate::core::pose::Iso3;
 use rand::SeedableRng;
@@ -74,7 +74,7 @@ fn whole_arm_candidates(
     let max_draws = p.candidates.saturating_mul(req.options.draws_per_candidate);
     let drawn = draw_viewpoints(
         &ctx,
-        &ViewpointRanges::default(),
+        &req.options.viewpoints,
         p.candidates,
         p.add,
         max_draws,

@@ -2,7 +2,15 @@
 //! validation, with the sizes it accepts.
 
 use super::super::design::Criterion;
+use super::super::viewpoints::{
+    draw_viewpoints, ViewpointContext, ViewpointError, ViewpointRanges,
+};
+use super::super::workspace::{WorkspaceBox, WorkspaceBoxError};
 use crate::core::fov::SensorFov;
+use crate::core::jig::Jig;
+use crate::core::pose::Iso3;
+use crate::core::robot::{DhConvention, RobotModel};
+use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 /// Most candidates per placement, poses per placement and placements the planner accepts.
@@ -52,6 +60,11 @@ pub struct PlanOptions {
     /// `scp-and-kinematics`: the plan says how many placements x poses reach this predicted
     /// point error, mm.
     pub target_point_error_mm: Option<f64>,
+    /// `scp-and-kinematics`: where the cell scans as a box in the base frame (drawn scan
+    /// poses, [`super::super::workspace`]); with `workspace_poses_deg` too, both are used.
+    pub workspace_box: Option<WorkspaceBox>,
+    /// The ranges whole-arm viewpoints (`moved_joints = "all"`) are drawn from.
+    pub viewpoints: ViewpointRanges,
 }
 
 impl Default for PlanOptions {
@@ -67,6 +80,8 @@ impl Default for PlanOptions {
             workspace_poses_deg: Vec::new(),
             workspace_points_yz_mm: Vec::new(),
             target_point_error_mm: None,
+            workspace_box: None,
+            viewpoints: ViewpointRanges::default(),
         }
     }
 }
@@ -78,37 +93,105 @@ impl PlanOptions {
             .unwrap_or(0.5 * (fov.z_min_mm + fov.z_max_mm))
     }
 
-    pub fn validate(&self) -> Result<(), &'static str> {
+    /// Every check that needs nothing but the options (the box's reachability needs the
+    /// robot: [`super::super::workspace::box_poses`]).
+    pub fn validate(&self) -> Result<(), PlanOptionsError> {
+        let bad = |field: &str, message: &str| {
+            Err(PlanOptionsError {
+                field: field.to_string(),
+                message: message.to_string(),
+            })
+        };
         if let Some(l) = self.lever_arm_mm {
             if !(l.is_finite() && l > 0.0) {
-                return Err("lever_arm_mm must be a positive number");
+                return bad("lever_arm_mm", "must be a positive number");
             }
         }
         if !(self.fov_margin_mm.is_finite() && self.fov_margin_mm >= 0.0) {
-            return Err("fov_margin_mm must be zero or positive");
+            return bad("fov_margin_mm", "must be zero or positive");
         }
         if !(self.string_margin.is_finite() && (0.0..0.4).contains(&self.string_margin)) {
-            return Err("string_margin must be in [0, 0.4)");
+            return bad("string_margin", "must be in [0, 0.4)");
         }
-        if self.exchange_rounds > 1000 || !(1..=10_000).contains(&self.draws_per_candidate) {
-            return Err("exchange_rounds must be at most 1000 and draws_per_candidate 1..=10000");
+        if self.exchange_rounds > 1000 {
+            return bad("exchange_rounds", "must be at most 1000");
         }
+        if !(1..=10_000).contains(&self.draws_per_candidate) {
+            return bad("draws_per_candidate", "must be in 1..=10000");
+        }
+        let finite = |v: &f64| v.is_finite();
         if self.workspace_poses_deg.len() > MAX_POSES
-            || self.workspace_points_yz_mm.len() > MAX_POSES
-            || !self
-                .workspace_poses_deg
-                .iter()
-                .flatten()
-                .chain(self.workspace_points_yz_mm.iter().flatten())
-                .all(|v| v.is_finite())
+            || !self.workspace_poses_deg.iter().flatten().all(finite)
         {
-            return Err("workspace_poses_deg and workspace_points_yz_mm: at most 1000 entries of finite numbers");
+            return bad(
+                "workspace_poses_deg",
+                "at most 1000 entries of finite numbers",
+            );
+        }
+        if self.workspace_points_yz_mm.len() > MAX_POSES
+            || !self.workspace_points_yz_mm.iter().flatten().all(finite)
+        {
+            return bad(
+                "workspace_points_yz_mm",
+                "at most 1000 entries of finite numbers",
+            );
         }
         if let Some(t) = self.target_point_error_mm {
             if !(t.is_finite() && t > 0.0) {
-                return Err("target_point_error_mm must be a positive number");
+                return bad("target_point_error_mm", "must be a positive number");
             }
         }
-        Ok(())
+        if let Some(b) = &self.workspace_box {
+            b.validate().map_err(|e| match e {
+                WorkspaceBoxError::Invalid { field, message } => PlanOptionsError {
+                    field: format!("workspace_box.{field}"),
+                    message,
+                },
+                other => PlanOptionsError {
+                    field: "workspace_box".into(),
+                    message: other.to_string(),
+                },
+            })?;
+        }
+        check_viewpoint_ranges(&self.viewpoints).map_err(|e| PlanOptionsError {
+            field: "viewpoints".into(),
+            message: match e {
+                ViewpointError::Ranges(m) => m.to_string(),
+                other => other.to_string(),
+            },
+        })
     }
+}
+
+/// A bad `[plan]` setting: the field (relative to `[plan]`, dotted) and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct PlanOptionsError {
+    pub field: String,
+    pub message: String,
+}
+
+/// [`super::super::viewpoints`]'s own check of the ranges (the one the draw makes), run
+/// without drawing: zero draws touch neither the robot nor the jig.
+fn check_viewpoint_ranges(ranges: &ViewpointRanges) -> Result<(), ViewpointError> {
+    let robot = RobotModel {
+        convention: DhConvention::StandardDh,
+        joints: Vec::new(),
+    };
+    let identity = Iso3::identity();
+    let jig = Jig::ideal(60.0, 80.0).expect("the standard prism is valid");
+    let ctx = ViewpointContext {
+        robot: &robot,
+        t_flange_sensor: &identity,
+        jig: &jig,
+        t_base_jig: &identity,
+        fov: &SensorFov::default(),
+        taught_rad: &[],
+        joint_min_rad: &[],
+        joint_max_rad: &[],
+        fov_margin_mm: 0.0,
+        string_margin: 0.0,
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+    draw_viewpoints(&ctx, ranges, 0, 0, 0, &mut rng).map(|_| ())
 }

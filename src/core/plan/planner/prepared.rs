@@ -4,7 +4,7 @@
 
 use super::super::candidates::{grown_fov, order_for_short_travel, path_travel, predicted_view};
 use super::super::design::{Criterion, Design, DesignSpace};
-use super::super::point_plan::{PointErrorPlan, PointErrorSetup};
+use super::super::point_plan::{plan_workspace, PointErrorPlan, PointErrorSetup};
 use super::super::predict::{predict, PlanPrediction};
 use super::draw::draw_all;
 use super::options::Objective;
@@ -97,7 +97,10 @@ impl Prepared {
             undeterminable,
         } = scp_design(&req, &state, &names, &candidates, lever_arm_mm)?;
         let point_error = (req.options.objective == Objective::ScpAndKinematics)
-            .then(|| PointErrorSetup::new(&req, &state, &names))
+            .then(|| -> Result<PointErrorSetup, PlanError> {
+                let workspace = plan_workspace(&req)?;
+                Ok(PointErrorSetup::new(&req, &state, &names, workspace)?)
+            })
             .transpose()?;
         Ok(Prepared {
             request: req,

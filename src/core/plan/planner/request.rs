@@ -5,7 +5,8 @@ use super::super::candidates::CandidateError;
 use super::super::design::DesignError;
 use super::super::point_error::PointErrorError;
 use super::super::predict::PredictError;
-use super::options::{PlanOptions, MAX_CANDIDATES, MAX_PLACEMENTS, MAX_POSES};
+use super::super::workspace::WorkspaceBoxError;
+use super::options::{PlanOptions, PlanOptionsError, MAX_CANDIDATES, MAX_PLACEMENTS, MAX_POSES};
 use crate::core::fov::SensorFov;
 use crate::core::identify::ml::{MlError, NoiseModel};
 use crate::core::identify::observability::{IdentifiabilityOptions, ObservabilityError};
@@ -70,7 +71,11 @@ pub enum PlanError {
     #[error("too large: at most {MAX_PLACEMENTS} placements, {MAX_POSES} poses and {MAX_CANDIDATES} candidates per placement")]
     TooLarge,
     #[error("bad plan options: {0}")]
-    Options(&'static str),
+    Options(#[from] PlanOptionsError),
+    #[error("joint limits do not match the robot")]
+    Limits,
+    #[error("workspace_box: {0}")]
+    WorkspaceBox(#[from] WorkspaceBoxError),
     #[error("placement {placement}: {message}")]
     Placement { placement: String, message: String },
     #[error("placement {placement}: {source}")]
@@ -103,10 +108,10 @@ pub(super) fn validate(req: &PlanRequest) -> Result<(), PlanError> {
     if req.placements.is_empty() {
         return Err(PlanError::NoPlacements);
     }
-    req.options.validate().map_err(PlanError::Options)?;
+    req.options.validate()?;
     let n = req.robot.joint_count();
     if req.joint_min_rad.len() != n || req.joint_max_rad.len() != n {
-        return Err(PlanError::Options("joint limits do not match the robot"));
+        return Err(PlanError::Limits);
     }
     if req.placements.len() > MAX_PLACEMENTS {
         return Err(PlanError::TooLarge);

@@ -214,3 +214,95 @@ fn wrist_moves_cannot_determine_upper_arm_errors_and_the_plan_says_so() {
         .any(|h| h.unknown == Unknown::Param(ParamId::Kin(a2))));
     assert!(plan.prediction.sensor_std.iter().all(|s| s.is_some()));
 }
+
+/// `[plan.workspace_box]` around where the simulated cell's taught poses put the sheet: the
+/// workspace is the box's reachable scan poses (with the listed ones too), each putting the
+/// sheet's middle inside the box, and the plan reports their point error.
+#[test]
+fn a_workspace_box_around_the_cell_is_drawn_reached_and_predicted() {
+    use crate::core::plan::point_plan::plan_workspace;
+    use crate::core::plan::workspace::{sheet_middle_in_base, WorkspaceBox};
+    use crate::core::pose::Pose6;
+    let cell = SimCell::new(&SimConfig::default()).unwrap();
+    let mut req = request(&cell, 3, 30);
+    for p in &mut req.placements {
+        p.whole_arm = true;
+    }
+    req.options.objective = Objective::ScpAndKinematics;
+    let t_flange_sensor = req.t_flange_sensor.to_isometry();
+    let middles: Vec<_> = req
+        .placements
+        .iter()
+        .map(|p| sheet_middle_in_base(&req.robot, &t_flange_sensor, &req.fov, &p.taught_rad))
+        .collect::<Option<_>>()
+        .unwrap();
+    let lo = [0, 1, 2].map(|k| middles.iter().map(|m| m[k]).fold(f64::INFINITY, f64::min) - 30.0);
+    let hi = [0, 1, 2].map(|k| {
+        middles
+            .iter()
+            .map(|m| m[k])
+            .fold(f64::NEG_INFINITY, f64::max)
+            + 30.0
+    });
+    let t0 = req
+        .robot
+        .t_base_flange(&req.placements[0].taught_rad)
+        .unwrap()
+        * t_flange_sensor;
+    let r = Pose6::from_isometry(&t0);
+    let b = WorkspaceBox {
+        min_mm: lo,
+        max_mm: hi,
+        sensor_rxyz_deg: [r.rx, r.ry, r.rz],
+        tilt_deg: 10.0,
+        poses: 24,
+        seed: 1,
+    };
+    req.options.workspace_box = Some(b.clone());
+    let w = plan_workspace(&req).unwrap();
+    assert_eq!(w.box_drawn, 24);
+    assert!(w.from_box >= 12, "{} of 24 reached", w.from_box);
+    assert_eq!(w.workspace.configs_rad.len(), w.from_box, "no listed poses");
+    for q in &w.workspace.configs_rad {
+        let m = sheet_middle_in_base(&req.robot, &t_flange_sensor, &req.fov, q).unwrap();
+        assert!(
+            (0..3).all(|k| m[k] >= lo[k] - 1e-3 && m[k] <= hi[k] + 1e-3),
+            "{m:?}"
+        );
+    }
+    let pe = plan(&req)
+        .unwrap()
+        .point_error
+        .expect("a point-error prediction");
+    assert_eq!(
+        (
+            pe.workspace_poses,
+            pe.workspace_from_box,
+            pe.workspace_box_drawn
+        ),
+        (w.from_box, w.from_box, 24)
+    );
+    assert!(
+        pe.predicted_mm > 0.0 && pe.predicted_mm.is_finite(),
+        "{pe:?}"
+    );
+    assert!(pe.predicted_mm <= pe.scp_only_mm * (1.0 + 1e-9));
+
+    // Listed poses and the box: both.
+    req.options.workspace_poses_deg = vec![req.placements[1]
+        .taught_rad
+        .iter()
+        .map(|v| v.to_degrees())
+        .collect()];
+    let both = plan_workspace(&req).unwrap();
+    assert_eq!(both.workspace.configs_rad.len(), w.from_box + 1);
+
+    // Far out of reach: the plan refuses it by name.
+    req.options.workspace_box = Some(WorkspaceBox {
+        min_mm: [9000.0; 3],
+        max_mm: [9100.0; 3],
+        ..b
+    });
+    let e = plan(&req).unwrap_err().to_string();
+    assert!(e.contains("workspace_box: only 0 of 24 scan poses"), "{e}");
+}
