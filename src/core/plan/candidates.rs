@@ -1,10 +1,17 @@
 //! Candidate poses around a taught pose, and an order that keeps joint travel short.
+//!
+//! A candidate is kept only outside the ambiguous region
+//! ([`crate::core::visibility::crossings_square_on_both_faces`]): a view with the sheet
+//! nearly square to the strings on both front faces is refused by the quality gate under
+//! noise, so measuring it would be a wasted pose. The taught pose is measured anyway and is not
+//! held to it.
 
 use crate::core::fov::{SensorFov, ViewProblem};
-use crate::core::jig::Jig;
+use crate::core::jig::{Crossing, Jig};
 use crate::core::measurement::predict_all;
 use crate::core::pose::Iso3;
 use crate::core::robot::RobotModel;
+use crate::core::visibility::crossings_square_on_both_faces;
 use rand::{Rng, RngExt};
 
 /// How candidates are drawn around a taught pose.
@@ -84,16 +91,30 @@ pub fn predicted_view(
     fov: &SensorFov,
     q_rad: &[f64],
 ) -> Result<(), ViewProblem> {
+    predicted_crossings(robot, t_flange_sensor, jig, t_base_jig, fov, q_rad).map(|_| ())
+}
+
+/// The crossings the nominal model predicts at joints `q_rad`, when all five are in view.
+pub fn predicted_crossings(
+    robot: &RobotModel,
+    t_flange_sensor: &Iso3,
+    jig: &Jig,
+    t_base_jig: &Iso3,
+    fov: &SensorFov,
+    q_rad: &[f64],
+) -> Result<[Crossing; 5], ViewProblem> {
     let t_base_flange = robot
         .t_base_flange(q_rad)
         .map_err(|_| ViewProblem::BadFov("joint readings do not fit the robot"))?;
     let crossings = predict_all(jig, &(t_base_flange * t_flange_sensor), t_base_jig)
         .map_err(ViewProblem::Parallel)?;
-    fov.check(&crossings)
+    fov.check(&crossings)?;
+    Ok(crossings)
 }
 
-/// Draws candidates uniformly around `taught_rad`: each inside the limits and predicted (by
-/// the nominal model, with margins) to see all five strings. The taught pose is not among them.
+/// Draws candidates uniformly around `taught_rad`: each inside the limits, predicted (by the
+/// nominal model, with margins) to see all five strings and outside the ambiguous region (not
+/// square to the strings on both faces). The taught pose is not among them.
 ///
 /// The taught pose itself is checked against the sensor's real field of view, not the shrunk
 /// one: it is measured whatever the plan, so it only has to see the jig. Stops at
@@ -153,8 +174,9 @@ pub fn draw_candidates<R: Rng + ?Sized>(
         for (j, r) in settings.moved_joints.iter().zip(&settings.range_rad) {
             q[*j] += rng.random_range(-1.0..=1.0) * r;
         }
+        let seen = || predicted_crossings(robot, t_flange_sensor, jig, t_base_jig, &fov, &q);
         if inside(&q).is_none()
-            && predicted_view(robot, t_flange_sensor, jig, t_base_jig, &fov, &q).is_ok()
+            && seen().is_ok_and(|c| !crossings_square_on_both_faces(&c, jig.side_mm))
         {
             out.push(q);
         }
@@ -267,6 +289,76 @@ mod tests {
                 assert!(ordered.contains(p));
             }
             assert!(path_travel(&start, &ordered) <= path_travel(&start, &poses) + 1e-12);
+        }
+    }
+
+    /// A taught view square to the strings on both faces (the jig as
+    /// `daemon::plan::default_t_sensor_jig` assumes it): the wrist moves around it that stay
+    /// square are dropped, the tilted ones kept.
+    #[test]
+    fn candidates_stay_out_of_the_ambiguous_region_the_taught_pose_need_not() {
+        use crate::core::pose::Pose6;
+        use crate::core::sim::{SimCell, SimConfig};
+        let cell = SimCell::new(&SimConfig::default()).unwrap();
+        let taught = cell.truth.placements[0].taught_joints_rad.clone();
+        let t_flange_sensor = cell.t_flange_sensor_nominal.to_isometry();
+        let jig = &cell.jig_nominal;
+        let mid = 0.5 * (cell.fov.z_min_mm + cell.fov.z_max_mm);
+        let t_sensor_jig = Pose6 {
+            x: -0.5 * jig.height_mm,
+            y: 0.0,
+            z: mid - 3f64.sqrt() / 4.0 * jig.side_mm,
+            rx: 0.0,
+            ry: 0.0,
+            rz: 0.0,
+        };
+        let t_base_jig = cell.robot_nominal.t_base_flange(&taught).unwrap()
+            * t_flange_sensor
+            * t_sensor_jig.to_isometry();
+        let at = |q: &[f64]| {
+            predicted_crossings(
+                &cell.robot_nominal,
+                &t_flange_sensor,
+                jig,
+                &t_base_jig,
+                &cell.fov,
+                q,
+            )
+            .unwrap()
+        };
+        assert!(
+            crossings_square_on_both_faces(&at(&taught), jig.side_mm),
+            "the taught view is ambiguous, or this test shows nothing"
+        );
+        let settings = CandidateSettings {
+            moved_joints: vec![3, 4, 5],
+            range_rad: [10.0f64, 10.0, 10.0].map(f64::to_radians).to_vec(),
+            count: 40,
+            required: 10,
+            max_draws: 20_000,
+            joint_min_rad: vec![-3.0; 6],
+            joint_max_rad: vec![3.0; 6],
+            fov_margin_mm: 0.0,
+            string_margin: 0.0,
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let drawn = draw_candidates(
+            &cell.robot_nominal,
+            &t_flange_sensor,
+            jig,
+            &t_base_jig,
+            &cell.fov,
+            &taught,
+            &settings,
+            &mut rng,
+        )
+        .unwrap();
+        assert_eq!(drawn.len(), 40);
+        for q in &drawn {
+            assert!(
+                !crossings_square_on_both_faces(&at(q), jig.side_mm),
+                "{q:?}"
+            );
         }
     }
 
