@@ -120,6 +120,13 @@ pub enum ViewpointError {
     },
 }
 
+impl ViewpointRanges {
+    /// The check every draw makes, without drawing (for a configuration's `check-config`).
+    pub fn validate(&self) -> Result<(), ViewpointError> {
+        check(self)
+    }
+}
+
 fn check(r: &ViewpointRanges) -> Result<(), ViewpointError> {
     let finite = [
         r.lateral_mm,
