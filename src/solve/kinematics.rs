@@ -53,12 +53,13 @@ pub struct PriorRatioReport {
     /// `mm` or `deg`.
     pub unit: String,
     pub prior_std: f64,
-    /// The reported std of the estimate (like every std of the report: scaled by the
-    /// variance factor).
+    /// The posterior std with the noise figures as configured, NOT scaled by the variance
+    /// factor (unlike the estimate's std in the report's parameters): the same footing as the
+    /// prior and `ratio`, so `posterior_std = ratio * prior_std`. Scaling it would mix the
+    /// data's fit into a comparison with a tolerance that the fit does not change.
     pub posterior_std: f64,
-    /// Posterior over prior std with the noise figures as configured (not scaled, so at most
-    /// 1): 1 when the data added nothing, 0.1 when they know the parameter ten times better
-    /// than the prior.
+    /// Posterior over prior std with the noise figures as configured (at most 1): 1 when the
+    /// data added nothing, 0.1 when they know the parameter ten times better than the prior.
     pub ratio: f64,
 }
 
@@ -150,7 +151,9 @@ pub fn prior_ratios(sol: &MlSolution) -> Vec<PriorRatioReport> {
             name: r.name,
             unit: if r.unknown.is_angle() { "deg" } else { "mm" }.into(),
             prior_std: r.prior_std,
-            posterior_std: r.posterior_std,
+            // `r.posterior_std` is the estimate's std, scaled by the variance factor; the
+            // ratio is not: the section reports both on the ratio's footing.
+            posterior_std: r.prior_std * r.ratio,
             ratio: r.ratio,
         })
         .collect()
@@ -310,6 +313,13 @@ mod tests {
         for p in &report.priors {
             assert!(p.ratio > 0.0 && p.ratio <= 1.0 + 1e-9, "{p:?}");
             assert!(p.posterior_std > 0.0 && p.prior_std > 0.0, "{p:?}");
+            // One footing: the posterior std is never wider than the prior (a std scaled by
+            // a variance factor above 1 could be) and is the ratio's numerator.
+            assert!(p.posterior_std <= p.prior_std * (1.0 + 1e-9), "{p:?}");
+            assert!(
+                (p.posterior_std / p.prior_std - p.ratio).abs() < 1e-12,
+                "{p:?}"
+            );
         }
         // d1 moves the whole cell along the base z axis: jig-relative data cannot see it, so
         // its posterior is its prior.
