@@ -33,8 +33,8 @@
 //!     parameter; choosing the kinematic model on held-out placements.
 //!   - [`core::plan`]: pose planning, including whole-arm viewpoints (`viewpoints`), the
 //!     predicted point error over a workspace (`point_error`), the design minimising it
-//!     (`whole_arm`) and the planner's `scp-and-kinematics` objective built on them
-//!     (`point_plan`).
+//!     (`whole_arm`), the planner's `scp-and-kinematics` objective built on them
+//!     (`point_plan`) and its workspace as a box in the base frame (`workspace`).
 //! - [`format`]: file formats (the dataset of `protocol/dataset.md`).
 //! - [`solve`]: the identification layer: a dataset and typed options in, a typed solution and
 //!   its report (`protocol/solve-report.md`) out; used by `scpcal solve` and the daemon alike.
