@@ -103,8 +103,10 @@ pub const GATE_TRIALS: usize = 8;
 /// from the predicted one (the nominal SCP is off by degrees, the jig's holes by a tenth of a
 /// millimetre), and a view the gate accepts only narrowly at the sensor's own noise is refused
 /// at the true one again and again. On the whole-arm bench (`examples/kinematics_bench.rs`,
-/// 5 cells x 42 campaigns of 6 x 15 poses) factors 1, 2 and 3 left 319, 153 and 69 poses
-/// skipped after their retakes (746, 378 and 193 retakes).
+/// 5 cells x 42 campaigns of 6 x 15 poses, this check and the bench's measurement then still
+/// without the extraction's shape checks) factors 1, 2 and 3 left 319, 153 and 69 poses skipped
+/// after their retakes (746, 378 and 193 retakes); with them, factor 3 leaves 232 of 18,900
+/// skipped (528 retakes).
 pub const GATE_NOISE_FACTOR: f64 = 3.0;
 
 /// Why no viewpoints were found.
