@@ -11,12 +11,11 @@
 //! the sheet (`x_P = 0`) meets the pillar's axis `x_J` at `height` along it, `standoff` in
 //! front of the sensor; the rotations turn the jig about that point (`trans-rz-ry-rx`).
 
-use super::candidates::{predicted_view, shrunk_fov};
+use super::candidates::{predicted_crossings, shrunk_fov};
 use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
 use crate::core::fov::SensorFov;
 use crate::core::ik::{solve_ik, IkSettings};
-use crate::core::jig::{FivePoints, Jig};
-use crate::core::measurement::predict_all;
+use crate::core::jig::{Crossing, FivePoints, Jig};
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::profile::ReportedPoints;
 use crate::core::profile::{label_reported_points, ExtractionSettings};
@@ -181,24 +180,18 @@ pub fn viewpoint_pose(
         * Iso3::translation(-height_mm, 0.0, 0.0)
 }
 
-/// Whether the quality gate would refuse the view the nominal model predicts at `q_rad`: in
+/// Whether the campaign would refuse the view whose `crossings` the nominal model predicts: in
 /// the ambiguous region (the sheet nearly square to the strings on both front faces), or
 /// refused by the campaign's extraction and gate on the noise-free points or on any of
 /// [`GATE_TRIALS`] noisier copies (not a front view of the jig, a weak view: two jig poses
 /// fitting about equally well, a face too short). Such a pose would cost the campaign its
 /// retakes and then be skipped, or pause it.
-fn gate_refuses<R: Rng + ?Sized>(ctx: &ViewpointContext, q_rad: &[f64], rng: &mut R) -> bool {
-    let Ok(t_base_flange) = ctx.robot.t_base_flange(q_rad) else {
-        return true;
-    };
-    let Ok(crossings) = predict_all(
-        ctx.jig,
-        &(t_base_flange * ctx.t_flange_sensor),
-        ctx.t_base_jig,
-    ) else {
-        return true;
-    };
-    if crossings_square_on_both_faces(&crossings, ctx.jig.side_mm) {
+fn gate_refuses<R: Rng + ?Sized>(
+    ctx: &ViewpointContext,
+    crossings: &[Crossing; 5],
+    rng: &mut R,
+) -> bool {
+    if crossings_square_on_both_faces(crossings, ctx.jig.side_mm) {
         return true;
     }
     let points: FivePoints = std::array::from_fn(|i| crossings[i].yz_sensor);
@@ -279,17 +272,15 @@ pub fn draw_viewpoints<R: Rng + ?Sized>(
         ) else {
             continue;
         };
-        if predicted_view(
+        let seen = predicted_crossings(
             ctx.robot,
             ctx.t_flange_sensor,
             ctx.jig,
             ctx.t_base_jig,
             &fov,
             &q,
-        )
-        .is_ok()
-            && !gate_refuses(ctx, &q, rng)
-        {
+        );
+        if seen.is_ok_and(|crossings| !gate_refuses(ctx, &crossings, rng)) {
             out.push(Viewpoint {
                 t_sensor_jig,
                 joints_rad: q,
@@ -346,7 +337,9 @@ mod tests {
             let want = p.t_base_jig * v.t_sensor_jig.inverse();
             assert!((t.translation.vector - want.translation.vector).norm() < 1e-4);
             // ... where the quality gate accepts what the nominal model predicts.
-            let crossings = predict_all(&cell.jig_nominal, &t, &p.t_base_jig).unwrap();
+            let crossings =
+                crate::core::measurement::predict_all(&cell.jig_nominal, &t, &p.t_base_jig)
+                    .unwrap();
             assert!(!crossings_square_on_both_faces(
                 &crossings,
                 cell.jig_nominal.side_mm
