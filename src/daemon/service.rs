@@ -38,6 +38,12 @@ pub enum ServeError {
         #[source]
         source: std::io::Error,
     },
+    #[error("opcua port {addr}: {source}")]
+    OpcuaBind {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl ServeError {
@@ -106,8 +112,13 @@ pub fn start_line(settings: &Settings, config_path: &Path) -> String {
         .as_ref()
         .map(|m| format!(", modbus {}", m.listen))
         .unwrap_or_default();
+    let opcua = settings
+        .opcua
+        .as_ref()
+        .map(|o| format!(", opcua {}", o.listen))
+        .unwrap_or_default();
     format!(
-        "scpcal {} (commit {}) starting: config {}, operator {}{modbus}, state {}, robot {robot}, sensor {sensor}",
+        "scpcal {} (commit {}) starting: config {}, operator {}{modbus}{opcua}, state {}, robot {robot}, sensor {sensor}",
         env!("CARGO_PKG_VERSION"),
         env!("SCPCAL_GIT_COMMIT"),
         config_path.display(),
@@ -155,7 +166,8 @@ pub async fn run_on(
 }
 
 /// [`run_on`] with the Modbus listener bound too (tests and `demo --via modbus`); it must be
-/// `Some` exactly when `[modbus]` is enabled.
+/// `Some` exactly when `[modbus]` is enabled. The OPC UA listener, when `[opcua]` is
+/// enabled, is bound here.
 pub async fn run_with(
     settings: Arc<Settings>,
     config_text: String,
@@ -163,9 +175,58 @@ pub async fn run_with(
     modbus_listener: Option<tokio::net::TcpListener>,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(), ServeError> {
+    let opcua = match &settings.opcua {
+        Some(o) => Some(
+            tokio::net::TcpListener::bind(o.listen)
+                .await
+                .map_err(|source| ServeError::OpcuaBind {
+                    addr: o.listen.to_string(),
+                    source,
+                })?,
+        ),
+        None => None,
+    };
+    run_with_plc(
+        settings,
+        config_text,
+        listener,
+        PlcListeners {
+            modbus: modbus_listener,
+            opcua,
+        },
+        shutdown,
+    )
+    .await
+}
+
+/// The PLC interfaces' listeners, each `Some` exactly when its section is enabled.
+#[derive(Default)]
+pub struct PlcListeners {
+    pub modbus: Option<tokio::net::TcpListener>,
+    pub opcua: Option<tokio::net::TcpListener>,
+}
+
+/// [`run_with`] with every PLC listener bound by the caller (tests and `demo --via opcua`
+/// bind 127.0.0.1:0).
+pub async fn run_with_plc(
+    settings: Arc<Settings>,
+    config_text: String,
+    listener: tokio::net::TcpListener,
+    plc_listeners: PlcListeners,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(), ServeError> {
+    let PlcListeners {
+        modbus: modbus_listener,
+        opcua: opcua_listener,
+    } = plc_listeners;
     if modbus_listener.is_some() != settings.modbus.is_some() {
         return Err(ServeError::Setup(
             "a modbus listener needs [modbus] enabled, and [modbus] enabled a listener".into(),
+        ));
+    }
+    if opcua_listener.is_some() != settings.opcua.is_some() {
+        return Err(ServeError::Setup(
+            "an opcua listener needs [opcua] enabled, and [opcua] enabled a listener".into(),
         ));
     }
     let store = Store::open(&settings.state_dir)?;
@@ -206,6 +267,12 @@ pub async fn run_with(
         ))),
         _ => None,
     };
+    let opcua = spawn_opcua(
+        opcua_listener,
+        &settings,
+        handle.clone(),
+        wait_true(shutdown.clone()),
+    )?;
 
     notify(&[
         sd_notify::NotifyState::Ready,
@@ -231,8 +298,44 @@ pub async fn run_with(
     if let Some(modbus) = modbus {
         let _ = tokio::time::timeout(Duration::from_secs(2), modbus).await;
     }
+    if let Some(opcua) = opcua {
+        let _ = tokio::time::timeout(Duration::from_secs(2), opcua).await;
+    }
     watchdog.abort();
     Ok(())
+}
+
+/// Starts the OPC UA server when `[opcua]` is enabled (only a build with the feature has
+/// it enabled: validation refuses it otherwise). A server that cannot be built (its
+/// certificate) stops the start; one that ends later is logged, never fatal to the
+/// calibration: a PLC interface that fails pauses nothing.
+#[cfg(feature = "opcua")]
+fn spawn_opcua(
+    listener: Option<tokio::net::TcpListener>,
+    settings: &Settings,
+    handle: EngineHandle,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<Option<tokio::task::JoinHandle<()>>, ServeError> {
+    let (Some(listener), Some(opcua)) = (listener, settings.opcua.clone()) else {
+        return Ok(None);
+    };
+    let server = plc::opcua::serve(listener, opcua, &settings.state_dir, handle, shutdown)
+        .map_err(ServeError::Setup)?;
+    Ok(Some(tokio::spawn(async move {
+        if let Err(e) = server.await {
+            tracing::error!("{e}");
+        }
+    })))
+}
+
+#[cfg(not(feature = "opcua"))]
+fn spawn_opcua(
+    _listener: Option<tokio::net::TcpListener>,
+    _settings: &Settings,
+    _handle: EngineHandle,
+    _shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<Option<tokio::task::JoinHandle<()>>, ServeError> {
+    Ok(None)
 }
 
 /// Runs the engine on a thread of its own with a single-threaded runtime: the campaign's

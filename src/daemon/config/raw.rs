@@ -13,6 +13,7 @@ use crate::core::robot::{DhConvention, DhJointDeg};
 use crate::core::sim::SimConfig;
 use crate::daemon::operator::OperatorConfig;
 use crate::daemon::plc::modbus::ModbusConfig;
+use crate::daemon::plc::opcua::OpcuaConfig;
 use crate::devices::robot::RobotLinkConfig;
 use crate::devices::sensor::SensorLinkConfig;
 use crate::report::verdict::AcceptanceCriteria;
@@ -35,6 +36,10 @@ pub struct RawConfig {
     /// The PLC's Modbus TCP register map (`protocol/modbus.md`); off by default.
     #[serde(default)]
     pub modbus: ModbusConfig,
+    /// The OPC UA server (`protocol/opcua.md`); off by default, and refused when enabled on a
+    /// build without the `opcua` feature.
+    #[serde(default)]
+    pub opcua: OpcuaConfig,
     #[serde(default)]
     pub noise: NoiseFigures,
     #[serde(default)]

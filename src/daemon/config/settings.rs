@@ -15,6 +15,7 @@ use crate::core::robot::RobotModel;
 use crate::core::sim::SimConfig;
 use crate::daemon::operator::OperatorSettings;
 use crate::daemon::plc::modbus::ModbusSettings;
+use crate::daemon::plc::opcua::OpcuaSettings;
 use crate::devices::robot::MotionLimits;
 use crate::report::verdict::AcceptanceCriteria;
 use std::collections::BTreeMap;
@@ -62,6 +63,8 @@ pub struct Settings {
     pub operator: OperatorSettings,
     /// `[modbus]`, when enabled.
     pub modbus: Option<ModbusSettings>,
+    /// `[opcua]`, when enabled (only in a build with the `opcua` feature).
+    pub opcua: Option<OpcuaSettings>,
     pub state_dir: PathBuf,
     pub noise: NoiseFigures,
     pub method: Method,

@@ -187,6 +187,10 @@ impl Settings {
             .modbus
             .validate()
             .map_err(|e| (FieldPath::at(&[key("modbus")]), e.to_string()))?;
+        let opcua = raw
+            .opcua
+            .validate(cfg!(feature = "opcua"))
+            .map_err(|e| (FieldPath::at(&[key("opcua")]), e.to_string()))?;
         raw.sensor.extraction.validate().map_err(|e| {
             (
                 FieldPath::at(&[key("sensor"), key("extraction")]),
@@ -347,6 +351,7 @@ impl Settings {
             links: raw.links,
             operator,
             modbus,
+            opcua,
             state_dir: raw.state.directory,
             noise: raw.noise,
             method: raw.estimator.method,
