@@ -33,6 +33,10 @@ mod ml_vs_seed;
 mod mock_cell_doc;
 mod modbus;
 mod modbus_python;
+#[cfg(feature = "opcua")]
+mod opcua;
+#[cfg(feature = "opcua")]
+mod opcua_python;
 mod motion_safety;
 mod msrv;
 mod operator;

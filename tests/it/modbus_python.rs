@@ -112,7 +112,7 @@ fn python_has_pymodbus() -> Result<(), String> {
 }
 
 /// The mock cell's control port (`protocol/mock-cell.md`) on a free loopback port.
-async fn control_port(cell: Arc<scpcal::mock::cell::MockCell>) -> u16 {
+pub async fn control_port(cell: Arc<scpcal::mock::cell::MockCell>) -> u16 {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let port = listener.local_addr().unwrap().port();
     tokio::spawn(async move {

@@ -20,7 +20,7 @@ pub const NAMESPACE_URI: &str = "urn:scpcal:plc";
 /// The object under `Objects` that holds everything, the methods and the event source.
 pub const ROOT: &str = "Scpcal";
 /// The objects under [`ROOT`] that group the variables.
-pub const OBJECTS: [&str; 4] = ["Scpcal.Job", "Scpcal.Result", "Scpcal.Verify", "Scpcal.Calibration"];
+pub const OBJECTS: [&str; 4] = ["Scpcal.Job", "Scpcal.Result", "Scpcal.Verification", "Scpcal.Calibration"];
 /// The event type of the state-change event (a subtype of `BaseEventType`).
 pub const EVENT_TYPE: &str = "Scpcal.JobStateChangedEventType";
 /// The event's own fields (properties of [`EVENT_TYPE`]), with their types.
@@ -153,21 +153,21 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
     let verify = job.verify.as_ref();
     v.extend([
         (
-            "Scpcal.Verify.Calibration",
+            "Scpcal.Verification.Calibration",
             text(verify.map(|v| v.calibration.as_str())),
         ),
-        ("Scpcal.Verify.Poses", count(verify.map_or(0, |v| v.poses))),
+        ("Scpcal.Verification.Poses", count(verify.map_or(0, |v| v.poses))),
         (
-            "Scpcal.Verify.MaxDeviationMm",
+            "Scpcal.Verification.MaxDeviationMm",
             NodeValue::Double(verify.map_or(f64::NAN, |v| v.max_deviation_mm)),
         ),
         (
-            "Scpcal.Verify.ThresholdMm",
+            "Scpcal.Verification.ThresholdMm",
             NodeValue::Double(verify.map_or(f64::NAN, |v| v.threshold_mm)),
         ),
-        ("Scpcal.Verify.Verdict", verdict(verify.map(|v| v.verdict))),
+        ("Scpcal.Verification.Verdict", verdict(verify.map(|v| v.verdict))),
         (
-            "Scpcal.Verify.Test",
+            "Scpcal.Verification.Test",
             text(
                 verify
                     .and_then(|v| v.test.as_ref())

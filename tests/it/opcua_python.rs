@@ -1,0 +1,234 @@
+//! The independent check of the OPC UA address space (`protocol/opcua.md`): the Python
+//! `asyncua` client (PyPI), which we did not write, runs a whole campaign against a daemon
+//! on the mock cell as a PLC or MES would: anonymous refused (`anonymous = "none"`), a wrong
+//! password refused, the user accepted; browse, subscribe to the state and to the
+//! state-change events, a method in the wrong state refused with `BadInvalidState`, `Start`,
+//! reacting to `waiting_for_jig` by moving the mock's jig (its control port,
+//! `protocol/mock-cell.md`) and calling `JigMoved`, `Accept`, the result read and checked
+//! here against the stored result, and the events seen.
+//!
+//! Skipped, with the reason printed, when the module is absent, unless
+//! `SCPCAL_REQUIRE_ASYNCUA` is set (`.ci/run` installs it and sets that).
+
+use crate::daemon_harness::{config, start_cell, RobotLink};
+use crate::modbus_python::control_port;
+use crate::opcua::{OpcuaDaemon, PASSWORD, USER};
+use scpcal::daemon::plc::opcua::settings::AnonymousAccess;
+use scpcal::daemon::store::Store;
+use std::sync::Arc;
+use std::time::Duration;
+
+const PLC: &str = r#"
+import asyncio, signal, socket, sys
+signal.alarm(150)  # ends the process (no handler) if anything hangs
+from asyncua import Client, ua
+
+url, control_port, user, password, campaign = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
+
+def code(e):
+    return type(e).__name__
+
+async def refused(client):
+    try:
+        await client.connect()
+    except Exception as e:
+        return code(e)
+    await client.disconnect()
+    return "connected"
+
+class Watch:
+    def __init__(self):
+        self.states = asyncio.Queue()
+        self.seen = []
+        self.events = []
+    def datachange_notification(self, node, value, data):
+        self.seen.append(value)
+        self.states.put_nowait(value)
+    def event_notification(self, event):
+        self.events.append(event)
+
+async def main():
+    print("anonymous", await refused(Client(url)))
+    wrong = Client(url)
+    wrong.set_user(user)
+    wrong.set_password(password + "x")
+    print("wrong_password", await refused(wrong))
+
+    plc = Client(url)
+    plc.set_user(user)
+    plc.set_password(password)
+    await plc.connect()
+    ns = await plc.get_namespace_index("urn:scpcal:plc")
+    node = lambda i: plc.get_node(ua.NodeId(i, ns))
+    root = await plc.nodes.objects.get_child([f"{ns}:Scpcal"])
+    names = sorted([(await n.read_browse_name()).Name for n in await root.get_children()])
+    print("browse", " ".join(names))
+    job_vars = sorted([(await n.read_browse_name()).Name for n in await node("Scpcal.Job").get_children()])
+    print("job_variables", " ".join(job_vars))
+
+    watch = Watch()
+    sub = await plc.create_subscription(20, watch)
+    await sub.subscribe_data_change(node("Scpcal.Job.State"), queuesize=50)
+    await sub.subscribe_events(root, node("Scpcal.JobStateChangedEventType"), queuesize=50)
+
+    try:
+        await root.call_method(f"{ns}:Accept")
+        print("accept_idle Good")
+    except ua.UaStatusCodeError as e:
+        print("accept_idle", code(e))
+    print("state_after_refusal", await node("Scpcal.Job.State").read_value())
+
+    job = await root.call_method(f"{ns}:Start", ua.Variant(campaign, ua.VariantType.String))
+    print("job", job)
+    try:
+        await root.call_method(f"{ns}:Start", ua.Variant(campaign, ua.VariantType.String))
+        print("start_again Good")
+    except ua.UaStatusCodeError as e:
+        print("start_again", code(e))
+
+    control = socket.create_connection(("127.0.0.1", control_port))
+    lines = control.makefile("r")
+    while True:
+        state = await asyncio.wait_for(watch.states.get(), 120)
+        if state == "waiting_for_jig":
+            if await node("Scpcal.Job.State").read_value() != "waiting_for_jig":
+                continue  # a stale notification
+            placement = await node("Scpcal.Job.NextPlacement").read_value()
+            control.sendall(b"next-placement\n")
+            print("control", placement, lines.readline().strip())
+            await root.call_method(f"{ns}:JigMoved")
+        elif state == "deciding":
+            break
+        elif state in ("error", "aborted"):
+            raise SystemExit("the job stopped: %s %s" % (state, await node("Scpcal.Job.Reason").read_value()))
+
+    print("deciding result_code", await node("Scpcal.Job.ResultCode").read_value(),
+          "verdict", await node("Scpcal.Result.Verdict").read_value())
+    await root.call_method(f"{ns}:Accept")
+    while await asyncio.wait_for(watch.states.get(), 60) != "done":
+        pass
+    print("done result_code", await node("Scpcal.Job.ResultCode").read_value(),
+          await node("Scpcal.Job.ResultCodeName").read_value())
+    scp = [await node("Scpcal.Result." + k).read_value() for k in ("X", "Y", "Z", "Rx", "Ry", "Rz")]
+    print("scp", " ".join(repr(v) for v in scp))
+    print("calibration", await node("Scpcal.Calibration.Id").read_value())
+    print("result_job", await node("Scpcal.Result.Campaign").read_value())
+    print("age", await node("Scpcal.Calibration.AgeS").read_value())
+    # The events arrive with the next publish after the last change.
+    for _ in range(100):
+        if watch.events and getattr(watch.events[-1], "State", None) == "done":
+            break
+        await asyncio.sleep(0.05)
+    print("states", " ".join(dict.fromkeys(watch.seen)))
+    print("events", " ".join("%s/%s" % (e.State, e.StateCode) for e in watch.events))
+    print("event_message", [e.Message.Text for e in watch.events if e.State == "waiting_for_jig"][0])
+    print("event_job", watch.events[-1].JobId)
+    await plc.disconnect()
+
+asyncio.run(main())
+"#;
+
+fn python_has_asyncua() -> Result<(), String> {
+    let out = std::process::Command::new("python3")
+        .args(["-c", "import asyncua"])
+        .output()
+        .map_err(|e| format!("python3 not runnable: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "python3 cannot import asyncua (pip install asyncua): {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn asyncua_runs_a_campaign_as_a_plc_would() {
+    if let Err(why) = python_has_asyncua() {
+        if std::env::var_os("SCPCAL_REQUIRE_ASYNCUA").is_some() {
+            panic!("SCPCAL_REQUIRE_ASYNCUA is set but {why}");
+        }
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let cell = Arc::new(start_cell(3000.0, false).await);
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = OpcuaDaemon::start(
+        config(&cell, dir.path(), RobotLink::Tcp),
+        AnonymousAccess::None,
+    )
+    .await;
+    let control = control_port(cell.clone()).await;
+    let run = tokio::process::Command::new("python3")
+        .args([
+            "-u",
+            "-c",
+            PLC,
+            &daemon.url(),
+            &control.to_string(),
+            USER,
+            PASSWORD,
+            // The default campaign (the quick one is too short for its result to pass).
+            "default",
+        ])
+        .kill_on_drop(true)
+        .output();
+    let out = tokio::time::timeout(Duration::from_secs(170), run)
+        .await
+        .expect("asyncua finished within 170 s")
+        .expect("python3 runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "the asyncua PLC failed: {out:?}\nstdout: {stdout}\nstderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let field = |name: &str| {
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix(name).map(|v| v.trim().to_string()))
+            .unwrap_or_else(|| panic!("no `{name}` in {stdout}"))
+    };
+    assert_eq!(field("anonymous "), "BadIdentityTokenRejected");
+    assert_eq!(field("wrong_password "), "BadUserAccessDenied");
+    assert_eq!(
+        field("browse "),
+        "Abort Accept Calibration Job JigMoved Reject Result Resume Start Stop Verification Verify"
+    );
+    assert!(field("job_variables ").contains("NextPlacement"), "{stdout}");
+    assert_eq!(field("accept_idle "), "BadInvalidState");
+    assert_eq!(field("state_after_refusal "), "idle");
+    assert_eq!(field("start_again "), "BadInvalidState");
+    assert_eq!(field("deciding result_code "), "10 verdict pass");
+    assert_eq!(field("done result_code "), "20 accepted");
+    assert!(field("control ").starts_with("1 ok placement 1"), "{stdout}");
+    let states = field("states ");
+    assert!(
+        states.starts_with("idle ") && states.contains("waiting_for_jig") && states.ends_with("deciding done"),
+        "{states}"
+    );
+    let events = field("events ");
+    assert!(events.contains("waiting_for_jig/3"), "{events}");
+    assert!(events.ends_with("deciding/4 done/5"), "{events}");
+    assert!(field("event_message ").contains("move the jig to placement 1"), "{stdout}");
+
+    let job = field("job ");
+    assert_eq!(field("result_job "), job);
+    assert_eq!(field("event_job "), job);
+    let store = Store::open(&daemon.state_dir).unwrap();
+    assert_eq!(store.campaign_ids().unwrap(), vec![job.clone()], "one job");
+    let result = store.load_result(&job).unwrap().expect("result.json");
+    let active = store.active().unwrap().expect("active calibration");
+    assert_eq!(field("calibration "), active.id);
+    let scp: Vec<f64> = field("scp ")
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let want = result.report.sensor;
+    // Doubles end to end: the stored figures exactly.
+    assert_eq!(scp, vec![want.x, want.y, want.z, want.rx, want.ry, want.rz]);
+    let age: i64 = field("age ").parse().unwrap();
+    assert!((0..120).contains(&age), "age {age}");
+    daemon.stop().await;
+}
