@@ -83,7 +83,9 @@
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service;
 //!   `daemon::job`, the job state machine every interface shows (derived from the engine's
 //!   status); `daemon::plc::modbus`, the cell PLC's Modbus TCP register map
-//!   (`protocol/modbus.md`);
+//!   (`protocol/modbus.md`); `daemon::plc::opcua`, its OPC UA server (`protocol/opcua.md`;
+//!   the server behind the cargo feature `opcua`, the `[opcua]` section and the address
+//!   space as data in every build);
 //!   [`daemon::verifications`]: every `verify` kept in the state directory, the last one
 //!   being what the PLC interface shows.
 //! - [`cli`]: the commands behind `src/main.rs` (`cli::ctl`: the operator's client, split

@@ -17,7 +17,7 @@ use crate::devices::robot::UrLinkConfig;
 use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
 use crate::mock::ur::MockUr;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -55,8 +55,9 @@ pub struct DemoArgs {
     /// lines (`--json`: the member `verify`). `0,0,0,0,0,0` verifies an untouched sensor.
     #[arg(long, value_name = "DX,DY,DZ,DRX,DRY,DRZ", value_parser = super::demo_verify::parse_bump, allow_hyphen_values = true)]
     pub bump_sensor: Option<Pose6>,
-    /// The interface the demo drives the campaign through: the operator port, or the PLC's
-    /// Modbus TCP register map (`protocol/modbus.md`) as a PLC would.
+    /// The interface the demo drives the campaign through: the operator port, or as a PLC
+    /// would, the Modbus TCP register map (`protocol/modbus.md`) or, in a build with the
+    /// feature `opcua`, the OPC UA server (`protocol/opcua.md`).
     #[arg(long, value_enum, default_value_t = DemoVia::Operator)]
     pub via: DemoVia,
 }
@@ -66,6 +67,8 @@ pub struct DemoArgs {
 pub enum DemoVia {
     Operator,
     Modbus,
+    #[cfg(feature = "opcua")]
+    Opcua,
 }
 
 /// Which sensor link the demo's daemon uses.
@@ -214,9 +217,14 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
             };
             Some(listener)
         }
-        DemoVia::Operator => None,
+        _ => None,
     };
     let modbus_addr = modbus_listener.as_ref().and_then(|l| l.local_addr().ok());
+    let opcua_listener = opcua_listener(args.via, &state_dir, &mut raw).await?;
+    let opcua_url = opcua_listener
+        .as_ref()
+        .and_then(|l| l.local_addr().ok())
+        .map(|a| format!("opc.tcp://{a}/"));
     raw.sim = Some(cell_config.sim.clone());
     let config_text = toml::to_string(&raw).map_err(err)?;
     let settings = Arc::new(
@@ -228,11 +236,14 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         .map_err(err)?;
     let operator_addr = listener.local_addr().map_err(err)?;
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let daemon = tokio::spawn(service::run_with(
+    let daemon = tokio::spawn(service::run_with_plc(
         settings,
         config_text,
         listener,
-        modbus_listener,
+        service::PlcListeners {
+            modbus: modbus_listener,
+            opcua: opcua_listener,
+        },
         stop_rx,
     ));
     // With --json, stdout carries the JSON document only; the progress goes to stderr.
@@ -254,12 +265,15 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
             operator_addr,
             state_dir.display()
         ) {
-            Ok(()) => match match modbus_addr {
-                Some(modbus) => {
+            Ok(()) => match match (modbus_addr, &opcua_url) {
+                (Some(modbus), _) => {
                     super::demo_modbus::drive(&cell, modbus, &operator_addr.to_string(), progress)
                         .await
                 }
-                None => drive(&cell, &operator_addr.to_string(), progress).await,
+                (None, Some(url)) => {
+                    drive_opcua(&cell, url, &state_dir, &operator_addr.to_string(), progress).await
+                }
+                (None, None) => drive(&cell, &operator_addr.to_string(), progress).await,
             } {
                 Ok(mut finished) => match &args.bump_sensor {
                     Some(bump) => super::demo_verify::bump_and_verify(
@@ -294,6 +308,64 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         let _ = std::fs::remove_dir_all(&temp);
     }
     printed
+}
+
+/// `--via opcua`: the OPC UA listener on a free loopback port, `[opcua]` set for it
+/// (security `None` on loopback, the demo's one user, anonymous refused).
+#[cfg(feature = "opcua")]
+async fn opcua_listener(
+    via: DemoVia,
+    state_dir: &Path,
+    raw: &mut crate::daemon::config::RawConfig,
+) -> Result<Option<tokio::net::TcpListener>, DemoError> {
+    if via != DemoVia::Opcua {
+        return Ok(None);
+    }
+    std::fs::create_dir_all(state_dir).map_err(err)?;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .map_err(err)?;
+    raw.opcua = crate::daemon::plc::opcua::OpcuaConfig {
+        enabled: true,
+        listen: listener.local_addr().map_err(err)?,
+        allow_security_none: true,
+        anonymous: crate::daemon::plc::opcua::settings::AnonymousAccess::None,
+        users_file: Some(super::demo_opcua::users_file(state_dir)?),
+        ..Default::default()
+    };
+    Ok(Some(listener))
+}
+
+#[cfg(not(feature = "opcua"))]
+async fn opcua_listener(
+    _via: DemoVia,
+    _state_dir: &Path,
+    _raw: &mut crate::daemon::config::RawConfig,
+) -> Result<Option<tokio::net::TcpListener>, DemoError> {
+    Ok(None)
+}
+
+#[cfg(feature = "opcua")]
+async fn drive_opcua(
+    cell: &MockCell,
+    url: &str,
+    state_dir: &Path,
+    operator: &str,
+    out: &mut dyn Write,
+) -> Result<Finished, DemoError> {
+    let pki = state_dir.join("opcua-client-pki");
+    super::demo_opcua::drive(cell, url, &pki, operator, out).await
+}
+
+#[cfg(not(feature = "opcua"))]
+async fn drive_opcua(
+    _cell: &MockCell,
+    _url: &str,
+    _state_dir: &Path,
+    _operator: &str,
+    _out: &mut dyn Write,
+) -> Result<Finished, DemoError> {
+    Err(err("this scpcal was built without the `opcua` feature"))
 }
 
 /// The mock KUKA controller for `--robot-protocol kuka-eki|kuka-kvp`, and the link to it.

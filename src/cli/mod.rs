@@ -10,6 +10,8 @@ pub mod ctl;
 pub mod daemon;
 pub mod demo;
 mod demo_modbus;
+#[cfg(feature = "opcua")]
+mod demo_opcua;
 pub mod demo_verify;
 pub mod docs;
 pub mod export;

@@ -12,6 +12,7 @@ use scpcal::core::plan::{Criterion, Objective};
 use scpcal::core::profile::LineOrientation;
 use scpcal::core::robot::DhConvention;
 use scpcal::daemon::config::{self, KinematicsMode, Method, RawConfig};
+use scpcal::daemon::plc::opcua::settings::{AnonymousAccess, SecurityPolicyName};
 use scpcal::devices::robot::config::{FlowControl, Parity};
 use scpcal::devices::robot::LinkConfig;
 use scpcal::devices::sensor::SensorMode;
@@ -218,6 +219,11 @@ fn every_value_of_every_closed_list_is_named() {
         ("plan.objective", variants::<Objective>(bogus())),
         ("link.parity", variants::<Parity>(bogus())),
         ("link.flow_control", variants::<FlowControl>(bogus())),
+        (
+            "opcua.security_policies",
+            variants::<SecurityPolicyName>(bogus()),
+        ),
+        ("opcua.anonymous", variants::<AnonymousAccess>(bogus())),
         (
             "links.robot.link.kind",
             variants::<LinkConfig>(serde_json::json!({ "kind": "no-such-kind" })),

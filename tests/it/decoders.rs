@@ -395,6 +395,7 @@ fn the_fuzz_seeds_and_saved_crashes_pass_the_checks() {
         ("export_source", checks::export_source),
         ("genicam_payload", checks::genicam_payload),
         ("modbus_writes", checks::modbus_writes),
+        ("opcua_users", checks::opcua_users),
     ];
     for (target, check) in targets {
         let seeds = corpus("seeds", target);

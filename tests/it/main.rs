@@ -33,16 +33,18 @@ mod ml_vs_seed;
 mod mock_cell_doc;
 mod modbus;
 mod modbus_python;
-#[cfg(feature = "opcua")]
-mod opcua;
-#[cfg(feature = "opcua")]
-mod opcua_python;
 mod motion_safety;
 mod msrv;
+#[cfg(feature = "opcua")]
+mod opcua;
+mod opcua_doc;
+#[cfg(feature = "opcua")]
+mod opcua_python;
 mod operator;
 mod operator_doc;
 mod plan;
 mod plan_default_poses;
+mod plc_faults;
 mod power_loss;
 mod robot_doc;
 mod robot_link;

@@ -60,6 +60,8 @@ async def main():
     await plc.connect()
     ns = await plc.get_namespace_index("urn:scpcal:plc")
     node = lambda i: plc.get_node(ua.NodeId(i, ns))
+    objects = [(await n.read_browse_name()).Name for n in await plc.nodes.objects.get_children()]
+    print("objects", " ".join(sorted(objects)))
     root = await plc.nodes.objects.get_child([f"{ns}:Scpcal"])
     names = sorted([(await n.read_browse_name()).Name for n in await root.get_children()])
     print("browse", " ".join(names))
@@ -190,28 +192,41 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
             .find_map(|l| l.strip_prefix(name).map(|v| v.trim().to_string()))
             .unwrap_or_else(|| panic!("no `{name}` in {stdout}"))
     };
-    assert_eq!(field("anonymous "), "BadIdentityTokenRejected");
+    // No anonymous token policy is offered: the token's policy is not the endpoint's.
+    assert_eq!(field("anonymous "), "BadIdentityTokenInvalid");
+    assert!(field("objects ").contains("Scpcal"), "{stdout}");
     assert_eq!(field("wrong_password "), "BadUserAccessDenied");
     assert_eq!(
         field("browse "),
         "Abort Accept Calibration Job JigMoved Reject Result Resume Start Stop Verification Verify"
     );
-    assert!(field("job_variables ").contains("NextPlacement"), "{stdout}");
+    assert!(
+        field("job_variables ").contains("NextPlacement"),
+        "{stdout}"
+    );
     assert_eq!(field("accept_idle "), "BadInvalidState");
     assert_eq!(field("state_after_refusal "), "idle");
     assert_eq!(field("start_again "), "BadInvalidState");
     assert_eq!(field("deciding result_code "), "10 verdict pass");
     assert_eq!(field("done result_code "), "20 accepted");
-    assert!(field("control ").starts_with("1 ok placement 1"), "{stdout}");
+    assert!(
+        field("control ").starts_with("1 ok placement 1"),
+        "{stdout}"
+    );
     let states = field("states ");
     assert!(
-        states.starts_with("idle ") && states.contains("waiting_for_jig") && states.ends_with("deciding done"),
+        states.starts_with("idle ")
+            && states.contains("waiting_for_jig")
+            && states.ends_with("deciding done"),
         "{states}"
     );
     let events = field("events ");
     assert!(events.contains("waiting_for_jig/3"), "{events}");
     assert!(events.ends_with("deciding/4 done/5"), "{events}");
-    assert!(field("event_message ").contains("move the jig to placement 1"), "{stdout}");
+    assert!(
+        field("event_message ").contains("move the jig to placement 1"),
+        "{stdout}"
+    );
 
     let job = field("job ");
     assert_eq!(field("result_job "), job);
@@ -230,5 +245,99 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
     assert_eq!(scp, vec![want.x, want.y, want.z, want.rx, want.ry, want.rz]);
     let age: i64 = field("age ").parse().unwrap();
     assert!((0..120).contains(&age), "age {age}");
+    daemon.stop().await;
+}
+
+const SECURE: &str = r#"
+import asyncio, signal, socket, sys
+signal.alarm(60)
+from pathlib import Path
+from cryptography.x509.oid import ExtendedKeyUsageOID
+from asyncua import Client, ua
+from asyncua.crypto.cert_gen import setup_self_signed_certificate
+
+url, certs, user, password = sys.argv[1], Path(sys.argv[2]), sys.argv[3], sys.argv[4]
+key, cert = certs / "plc-key.pem", certs / "plc-cert.der"
+app_uri = "urn:scpcal:test-plc"
+
+async def main():
+    if not cert.exists():
+        await setup_self_signed_certificate(key, cert, app_uri, socket.gethostname(),
+            [ExtendedKeyUsageOID.CLIENT_AUTH], {"commonName": "test PLC"})
+    plc = Client(url)
+    plc.application_uri = app_uri
+    await plc.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
+    plc.set_user(user)
+    plc.set_password(password)
+    try:
+        await plc.connect()
+    except Exception as e:
+        print("connect", type(e).__name__)
+        return
+    print("connect ok")
+    ns = await plc.get_namespace_index("urn:scpcal:plc")
+    print("state", await plc.get_node(ua.NodeId("Scpcal.Job.State", ns)).read_value())
+    root = plc.get_node(ua.NodeId("Scpcal", ns))
+    try:
+        await root.call_method(f"{ns}:Accept")
+        print("accept_idle Good")
+    except ua.UaStatusCodeError as e:
+        print("accept_idle", type(e).__name__)
+    await plc.disconnect()
+
+asyncio.run(main())
+"#;
+
+/// The default endpoints (no `None`): Basic256Sha256 with SignAndEncrypt, the password
+/// encrypted, a client certificate refused until the integrator moves it from `rejected/`
+/// to `trusted/` (`protocol/opcua.md`, "Transport").
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn asyncua_over_basic256sha256_once_its_certificate_is_trusted() {
+    if let Err(why) = python_has_asyncua() {
+        if std::env::var_os("SCPCAL_REQUIRE_ASYNCUA").is_some() {
+            panic!("SCPCAL_REQUIRE_ASYNCUA is set but {why}");
+        }
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = OpcuaDaemon::start_with(config(&cell, dir.path(), RobotLink::Tcp), |c| {
+        c.allow_security_none = false;
+        c.anonymous = AnonymousAccess::None;
+    })
+    .await;
+    let certs = tempfile::tempdir().unwrap();
+    let run = || async {
+        let out = tokio::process::Command::new("python3")
+            .args(["-u", "-c", SECURE, &daemon.url()])
+            .arg(certs.path())
+            .args([USER, PASSWORD])
+            .kill_on_drop(true)
+            .output();
+        let out = tokio::time::timeout(Duration::from_secs(80), out)
+            .await
+            .expect("asyncua finished within 80 s")
+            .expect("python3 runs");
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    let pki = daemon.state_dir.join("opcua").join("pki");
+    let first = run().await;
+    assert!(pki.join("own").join("cert.der").exists(), "the self-signed certificate");
+    assert!(first.starts_with("connect ") && !first.contains("connect ok"), "{first}");
+    let rejected: Vec<_> = std::fs::read_dir(pki.join("rejected"))
+        .expect("rejected/")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(rejected.len(), 1, "the PLC's certificate, refused: {rejected:?}");
+    // What the integrator does once the certificate is checked.
+    let trusted = pki.join("trusted");
+    std::fs::create_dir_all(&trusted).unwrap();
+    std::fs::rename(&rejected[0], trusted.join(rejected[0].file_name().unwrap())).unwrap();
+    let second = run().await;
+    assert!(second.contains("connect ok"), "{second}");
+    assert!(second.contains("state idle"), "{second}");
+    assert!(second.contains("accept_idle BadInvalidState"), "{second}");
     daemon.stop().await;
 }

@@ -710,3 +710,32 @@ pub fn modbus_writes(data: &[u8]) {
         );
     }
 }
+
+/// `protocol/opcua.md`'s users file (`[opcua] users_file`): any text parses to users or to an
+/// error naming its line; a file that parses parses again the same.
+pub fn opcua_users(data: &[u8]) {
+    use scpcal::daemon::plc::opcua::settings::parse_users;
+    let valid = match std::str::from_utf8(data) {
+        Ok(t) => t,
+        // The loader refuses non-UTF-8 before parsing; parse the readable part instead.
+        Err(e) => std::str::from_utf8(&data[..e.valid_up_to()]).unwrap(),
+    };
+    match parse_users(valid) {
+        Ok(users) => {
+            assert!(users.len() <= valid.lines().count());
+            assert_eq!(parse_users(valid).map(|u| u.len()), Ok(users.len()));
+            for u in &users {
+                assert!(!u.name.is_empty() && !u.name.contains(':'), "{u:?}");
+                assert!(format!("{u:?}").contains("redacted"));
+            }
+        }
+        Err(e) => {
+            let n: usize = e
+                .strip_prefix("line ")
+                .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("the error names its line: {e}"));
+            assert!(n >= 1 && n <= valid.lines().count(), "{e}");
+        }
+    }
+}

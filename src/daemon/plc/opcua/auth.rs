@@ -8,7 +8,9 @@
 use super::settings::{AnonymousAccess, OpcuaSettings, OpcuaUser};
 use async_trait::async_trait;
 use opcua::crypto::{SecurityPolicy, Thumbprint, X509};
-use opcua::server::authenticator::{user_pass_security_policy_id, AuthManager, Password, UserToken};
+use opcua::server::authenticator::{
+    user_pass_security_policy_id, AuthManager, Password, UserToken,
+};
 use opcua::server::ServerEndpoint;
 use opcua::types::{Error, NodeId, StatusCode, UAString, UserTokenPolicy, UserTokenType};
 
@@ -124,14 +126,19 @@ impl AuthManager for ScpcalAuth {
             });
         }
         if !self.users.is_empty() {
-            // On a secured endpoint the password is encrypted with the server's key (the
-            // endpoint's policy); on `None` (loopback only) it travels as it is.
+            // On a secured endpoint the policy is named, so the client encrypts the password
+            // with the server's key even on a `Sign`-only channel; on `None` (loopback only)
+            // it travels as it is.
+            let security_policy_uri = match endpoint.security_policy() {
+                SecurityPolicy::None => UAString::null(),
+                p => UAString::from(p.to_uri()),
+            };
             policies.push(UserTokenPolicy {
                 policy_id: user_pass_security_policy_id(endpoint),
                 token_type: UserTokenType::UserName,
                 issued_token_type: UAString::null(),
                 issuer_endpoint_url: UAString::null(),
-                security_policy_uri: UAString::null(),
+                security_policy_uri,
             });
         }
         if !self.certificates.is_empty() {

@@ -20,13 +20,15 @@ use opcua::nodes::{
 };
 use opcua::server::address_space::AddressSpace;
 use opcua::server::diagnostics::NamespaceMetadata;
-use opcua::server::node_manager::memory::{InMemoryNodeManager, InMemoryNodeManagerImpl};
+use opcua::server::node_manager::memory::{
+    CoreNodeManager, InMemoryNodeManager, InMemoryNodeManagerImpl,
+};
 use opcua::server::node_manager::{MethodCall, ParsedReadValueId, RequestContext, ServerContext};
 use opcua::server::CreateMonitoredItem;
 use opcua::sync::RwLock;
 use opcua::types::{
-    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, StatusCode,
-    TimestampsToReturn, Variant, VariableTypeId,
+    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, ReferenceTypeId, StatusCode, TimestampsToReturn,
+    VariableTypeId, Variant,
 };
 use std::time::Duration;
 
@@ -99,7 +101,11 @@ impl ScpcalNodes {
             Ok(_) if !method.outputs.is_empty() => Err(StatusCode::BadInternalError),
             Ok(_) => Ok(Vec::new()),
             Err(e) => {
-                tracing::info!(user, command = method.command.name(), "opcua method refused by the engine: {e}");
+                tracing::info!(
+                    user,
+                    command = method.command.name(),
+                    "opcua method refused by the engine: {e}"
+                );
                 Err(engine_status(&e))
             }
         }
@@ -146,9 +152,19 @@ fn data_type(name: &str) -> DataTypeId {
 #[async_trait]
 impl InMemoryNodeManagerImpl for ScpcalNodes {
     /// Builds the nodes; the type tree learns the event type after this.
-    async fn init(&self, address_space: &mut AddressSpace, _context: ServerContext) {
+    async fn init(&self, address_space: &mut AddressSpace, context: ServerContext) {
         let id = |s: &str| self.node_id(s);
         let root = id(spec::ROOT);
+        // `Objects` belongs to the core node manager: it must know the reference too, or a
+        // browse path from `Objects` (TranslateBrowsePathsToNodeIds, which PLC clients use
+        // to find node ids) ends there. The core is initialised before this manager.
+        if let Some(core) = context.node_managers.get_of_type::<CoreNodeManager>() {
+            core.address_space().write().insert_reference(
+                &ObjectId::ObjectsFolder.into(),
+                &root,
+                ReferenceTypeId::Organizes,
+            );
+        }
         ObjectBuilder::new(&root, spec::ROOT, spec::ROOT)
             .description("SCP calibration: the job state machine, its result, verify and the active calibration")
             .organized_by(ObjectId::ObjectsFolder)
@@ -156,10 +172,14 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
             .event_notifier(EventNotifier::SUBSCRIBE_TO_EVENTS)
             .insert(address_space);
         for object in spec::OBJECTS {
-            ObjectBuilder::new(&id(object), spec::browse_name(object), spec::browse_name(object))
-                .component_of(root.clone())
-                .has_type_definition(ObjectTypeId::BaseObjectType)
-                .insert(address_space);
+            ObjectBuilder::new(
+                &id(object),
+                spec::browse_name(object),
+                spec::browse_name(object),
+            )
+            .component_of(root.clone())
+            .has_type_definition(ObjectTypeId::BaseObjectType)
+            .insert(address_space);
         }
         let initial = spec::variables(&Job::of(&self.engine.status()), 0);
         for (node, value) in &initial {
@@ -252,7 +272,13 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
     ) {
         let to_read: Vec<_> = items.iter().map(|r| r.item_to_monitor()).collect();
         let values = self
-            .read_values(context, address_space, &to_read, 0.0, TimestampsToReturn::Both)
+            .read_values(
+                context,
+                address_space,
+                &to_read,
+                0.0,
+                TimestampsToReturn::Both,
+            )
             .await;
         for (value, node) in values.into_iter().zip(items.iter_mut()) {
             if value.status() != StatusCode::BadAttributeIdInvalid {
