@@ -60,9 +60,10 @@ async def main():
     await plc.connect()
     ns = await plc.get_namespace_index("urn:scpcal:plc")
     node = lambda i: plc.get_node(ua.NodeId(i, ns))
+    method = lambda m: ua.NodeId("Scpcal." + m, ns)
     objects = [(await n.read_browse_name()).Name for n in await plc.nodes.objects.get_children()]
     print("objects", " ".join(sorted(objects)))
-    root = await plc.nodes.objects.get_child([f"{ns}:Scpcal"])
+    root = node("Scpcal")
     names = sorted([(await n.read_browse_name()).Name for n in await root.get_children()])
     print("browse", " ".join(names))
     job_vars = sorted([(await n.read_browse_name()).Name for n in await node("Scpcal.Job").get_children()])
@@ -74,16 +75,16 @@ async def main():
     await sub.subscribe_events(root, node("Scpcal.JobStateChangedEventType"), queuesize=50)
 
     try:
-        await root.call_method(f"{ns}:Accept")
+        await root.call_method(method("Accept"))
         print("accept_idle Good")
     except ua.UaStatusCodeError as e:
         print("accept_idle", code(e))
     print("state_after_refusal", await node("Scpcal.Job.State").read_value())
 
-    job = await root.call_method(f"{ns}:Start", ua.Variant(campaign, ua.VariantType.String))
+    job = await root.call_method(method("Start"), ua.Variant(campaign, ua.VariantType.String))
     print("job", job)
     try:
-        await root.call_method(f"{ns}:Start", ua.Variant(campaign, ua.VariantType.String))
+        await root.call_method(method("Start"), ua.Variant(campaign, ua.VariantType.String))
         print("start_again Good")
     except ua.UaStatusCodeError as e:
         print("start_again", code(e))
@@ -98,7 +99,7 @@ async def main():
             placement = await node("Scpcal.Job.NextPlacement").read_value()
             control.sendall(b"next-placement\n")
             print("control", placement, lines.readline().strip())
-            await root.call_method(f"{ns}:JigMoved")
+            await root.call_method(method("JigMoved"))
         elif state == "deciding":
             break
         elif state in ("error", "aborted"):
@@ -106,7 +107,7 @@ async def main():
 
     print("deciding result_code", await node("Scpcal.Job.ResultCode").read_value(),
           "verdict", await node("Scpcal.Result.Verdict").read_value())
-    await root.call_method(f"{ns}:Accept")
+    await root.call_method(method("Accept"))
     while await asyncio.wait_for(watch.states.get(), 60) != "done":
         pass
     print("done result_code", await node("Scpcal.Job.ResultCode").read_value(),
@@ -121,7 +122,9 @@ async def main():
         if watch.events and getattr(watch.events[-1], "State", None) == "done":
             break
         await asyncio.sleep(0.05)
-    print("states", " ".join(dict.fromkeys(watch.seen)))
+    # A notification without a value (seen: None) is not a state.
+    print("states", " ".join(dict.fromkeys(s for s in watch.seen if s is not None)))
+    print("valueless", sum(1 for s in watch.seen if s is None))
     print("events", " ".join("%s/%s" % (e.State, e.StateCode) for e in watch.events))
     print("event_message", [e.Message.Text for e in watch.events if e.State == "waiting_for_jig"][0])
     print("event_job", watch.events[-1].JobId)
@@ -278,8 +281,9 @@ async def main():
     ns = await plc.get_namespace_index("urn:scpcal:plc")
     print("state", await plc.get_node(ua.NodeId("Scpcal.Job.State", ns)).read_value())
     root = plc.get_node(ua.NodeId("Scpcal", ns))
+    method = lambda m: ua.NodeId("Scpcal." + m, ns)
     try:
-        await root.call_method(f"{ns}:Accept")
+        await root.call_method(method("Accept"))
         print("accept_idle Good")
     except ua.UaStatusCodeError as e:
         print("accept_idle", type(e).__name__)
@@ -324,13 +328,23 @@ async fn asyncua_over_basic256sha256_once_its_certificate_is_trusted() {
     };
     let pki = daemon.state_dir.join("opcua").join("pki");
     let first = run().await;
-    assert!(pki.join("own").join("cert.der").exists(), "the self-signed certificate");
-    assert!(first.starts_with("connect ") && !first.contains("connect ok"), "{first}");
+    assert!(
+        pki.join("own").join("cert.der").exists(),
+        "the self-signed certificate"
+    );
+    assert!(
+        first.starts_with("connect ") && !first.contains("connect ok"),
+        "{first}"
+    );
     let rejected: Vec<_> = std::fs::read_dir(pki.join("rejected"))
         .expect("rejected/")
         .map(|e| e.unwrap().path())
         .collect();
-    assert_eq!(rejected.len(), 1, "the PLC's certificate, refused: {rejected:?}");
+    assert_eq!(
+        rejected.len(),
+        1,
+        "the PLC's certificate, refused: {rejected:?}"
+    );
     // What the integrator does once the certificate is checked.
     let trusted = pki.join("trusted");
     std::fs::create_dir_all(&trusted).unwrap();

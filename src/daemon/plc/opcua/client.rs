@@ -60,6 +60,9 @@ impl From<opcua::types::Error> for OpcuaClientError {
     }
 }
 
+/// How long a connection (channel and session) may take.
+const CONNECT_LIMIT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// A session with the scpcal server, its namespace index looked up.
 pub struct JobSession {
     session: Arc<Session>,
@@ -102,11 +105,18 @@ impl JobSession {
             .connect_to_matching_endpoint(endpoint, identity)
             .await?;
         let event_loop = event_loop.spawn();
-        if !session.wait_for_connection().await {
-            // The event loop ends with the reason (retries are off): a refused identity,
-            // an untrusted certificate, no server.
-            let status = event_loop.await.unwrap_or(StatusCode::BadNotConnected);
-            return Err(OpcuaClientError::Status(status));
+        match tokio::time::timeout(CONNECT_LIMIT, session.wait_for_connection()).await {
+            Ok(true) => {}
+            Ok(false) => {
+                // The event loop ends with the reason: a refused identity, an untrusted
+                // certificate, no server.
+                let status = event_loop.await.unwrap_or(StatusCode::BadNotConnected);
+                return Err(OpcuaClientError::Status(status));
+            }
+            Err(_) => {
+                event_loop.abort();
+                return Err(OpcuaClientError::Status(StatusCode::BadTimeout));
+            }
         }
         let namespaces = read_values(&session, &[VariableId::Server_NamespaceArray.into()])
             .await?

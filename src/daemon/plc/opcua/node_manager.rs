@@ -20,15 +20,13 @@ use opcua::nodes::{
 };
 use opcua::server::address_space::AddressSpace;
 use opcua::server::diagnostics::NamespaceMetadata;
-use opcua::server::node_manager::memory::{
-    CoreNodeManager, InMemoryNodeManager, InMemoryNodeManagerImpl,
-};
+use opcua::server::node_manager::memory::{InMemoryNodeManager, InMemoryNodeManagerImpl};
 use opcua::server::node_manager::{MethodCall, ParsedReadValueId, RequestContext, ServerContext};
 use opcua::server::CreateMonitoredItem;
 use opcua::sync::RwLock;
 use opcua::types::{
-    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, ReferenceTypeId, StatusCode, TimestampsToReturn,
-    VariableTypeId, Variant,
+    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, QualifiedName, StatusCode,
+    TimestampsToReturn, VariableTypeId, Variant,
 };
 use std::time::Duration;
 
@@ -152,20 +150,12 @@ fn data_type(name: &str) -> DataTypeId {
 #[async_trait]
 impl InMemoryNodeManagerImpl for ScpcalNodes {
     /// Builds the nodes; the type tree learns the event type after this.
-    async fn init(&self, address_space: &mut AddressSpace, context: ServerContext) {
+    async fn init(&self, address_space: &mut AddressSpace, _context: ServerContext) {
         let id = |s: &str| self.node_id(s);
+        // Browse names in our namespace, as clients ask for them (`<ns>:Start`).
+        let name = |s: &str| QualifiedName::new(self.namespace_index, s);
         let root = id(spec::ROOT);
-        // `Objects` belongs to the core node manager: it must know the reference too, or a
-        // browse path from `Objects` (TranslateBrowsePathsToNodeIds, which PLC clients use
-        // to find node ids) ends there. The core is initialised before this manager.
-        if let Some(core) = context.node_managers.get_of_type::<CoreNodeManager>() {
-            core.address_space().write().insert_reference(
-                &ObjectId::ObjectsFolder.into(),
-                &root,
-                ReferenceTypeId::Organizes,
-            );
-        }
-        ObjectBuilder::new(&root, spec::ROOT, spec::ROOT)
+        ObjectBuilder::new(&root, name(spec::ROOT), spec::ROOT)
             .description("SCP calibration: the job state machine, its result, verify and the active calibration")
             .organized_by(ObjectId::ObjectsFolder)
             .has_type_definition(ObjectTypeId::BaseObjectType)
@@ -184,14 +174,18 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
         let initial = spec::variables(&Job::of(&self.engine.status()), 0);
         for (node, value) in &initial {
             let (value, data_type) = variant(value);
-            VariableBuilder::new(&id(node), spec::browse_name(node), spec::browse_name(node))
-                .data_type(data_type)
-                .value(value)
-                .access_level(AccessLevel::CURRENT_READ)
-                .user_access_level(AccessLevel::CURRENT_READ)
-                .component_of(id(spec::parent(node)))
-                .has_type_definition(VariableTypeId::BaseDataVariableType)
-                .insert(address_space);
+            VariableBuilder::new(
+                &id(node),
+                name(spec::browse_name(node)),
+                spec::browse_name(node),
+            )
+            .data_type(data_type)
+            .value(value)
+            .access_level(AccessLevel::CURRENT_READ)
+            .user_access_level(AccessLevel::CURRENT_READ)
+            .component_of(id(spec::parent(node)))
+            .has_type_definition(VariableTypeId::BaseDataVariableType)
+            .insert(address_space);
         }
         for method in spec::METHODS {
             let args = |list: &[(&str, &str)]| {
@@ -199,11 +193,12 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
                     .map(|(name, ty)| (*name, data_type(ty)).into())
                     .collect::<Vec<_>>()
             };
-            let name = spec::browse_name(method.node_id);
-            let mut builder = MethodBuilder::new(&id(method.node_id), name, name)
-                .component_of(root.clone())
-                .executable(true)
-                .user_executable(true);
+            let method_name = spec::browse_name(method.node_id);
+            let mut builder =
+                MethodBuilder::new(&id(method.node_id), name(method_name), method_name)
+                    .component_of(root.clone())
+                    .executable(true)
+                    .user_executable(true);
             if !method.inputs.is_empty() {
                 builder = builder.input_args(
                     address_space,
@@ -222,17 +217,21 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
         }
         let event_type = id(spec::EVENT_TYPE);
         let event_name = spec::browse_name(spec::EVENT_TYPE);
-        ObjectTypeBuilder::new(&event_type, event_name, event_name)
+        ObjectTypeBuilder::new(&event_type, name(event_name), event_name)
             .is_abstract(false)
             .subtype_of(ObjectTypeId::BaseEventType)
             .insert(address_space);
         for (field, ty) in spec::EVENT_FIELDS {
-            VariableBuilder::new(&id(&format!("{}.{field}", spec::EVENT_TYPE)), field, field)
-                .data_type(data_type(ty))
-                .property_of(event_type.clone())
-                .has_type_definition(VariableTypeId::PropertyType)
-                .has_modelling_rule(ObjectId::ModellingRule_Mandatory)
-                .insert(address_space);
+            VariableBuilder::new(
+                &id(&format!("{}.{field}", spec::EVENT_TYPE)),
+                name(field),
+                field,
+            )
+            .data_type(data_type(ty))
+            .property_of(event_type.clone())
+            .has_type_definition(VariableTypeId::PropertyType)
+            .has_modelling_rule(ObjectId::ModellingRule_Mandatory)
+            .insert(address_space);
         }
     }
 
