@@ -201,7 +201,7 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
     assert_eq!(field("wrong_password "), "BadUserAccessDenied");
     assert_eq!(
         field("browse "),
-        "Abort Accept Calibration Job JigMoved Reject Result Resume Start Stop Verification Verify"
+        "Abort Accept Calibration JigMoved Job Reject Result Resume Start Stop Verification Verify"
     );
     assert!(
         field("job_variables ").contains("NextPlacement"),
