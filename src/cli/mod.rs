@@ -9,8 +9,6 @@ pub mod config;
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
-mod demo_modbus;
-pub mod demo_verify;
 pub mod docs;
 pub mod export;
 pub mod gocator_peer;

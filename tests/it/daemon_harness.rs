@@ -28,7 +28,7 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
 /// The documented example configuration; every test configuration starts from it.
-pub const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+pub const EXAMPLE: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
 /// A bound for what should happen soon; only a failing test waits this long.
 pub const PATIENCE: Duration = Duration::from_secs(30);
 /// The short campaign the fault and power-loss tests run: the first poses of each placement

@@ -7,7 +7,7 @@ use scpcal::core::pose::Pose6;
 use scpcal::core::sim::SimConfig;
 use scpcal::daemon::config;
 
-const DOC: &str = include_str!("../../protocol/geometry.md");
+const DOC: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/geometry.md"));
 
 /// The rows of the fenced block tagged `example=<name>`, header dropped, split on whitespace.
 fn example_rows(name: &str) -> Vec<Vec<String>> {
@@ -32,7 +32,7 @@ fn number(s: &str) -> f64 {
 fn documented_jig() -> (f64, f64) {
     let sim = SimConfig::default();
     let example = config::parse(
-        include_str!("../../config/scpcal.toml"),
+        include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml")),
         "config/scpcal.toml",
     )
     .expect("the example loads");

@@ -10,7 +10,7 @@ use scpcal::devices::robot::kuka::state::{CommandResult, KukaMode, Refusal};
 use scpcal::devices::robot::kuka::xml::{parse_document, Element, Parsed};
 use tokio_util::codec::Decoder;
 
-const DOC: &str = include_str!("../../protocol/kuka.md");
+const DOC: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/kuka.md"));
 
 /// The contents of every fenced block whose info string is exactly `info`.
 fn blocks(info: &str) -> Vec<String> {

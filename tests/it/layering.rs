@@ -39,9 +39,6 @@ const ALLOWED_CYCLES: &[(&str, &[&str])] = &[
             "ur",
         ],
     ),
-    // `cli::demo` calls `demo_modbus` and `demo_verify`, which take `DemoError`, `err` and
-    // `Finished` back from it: move those into a `demo/` folder's own file.
-    ("cli", &["demo", "demo_modbus", "demo_verify"]),
 ];
 
 type ModPath = Vec<String>;

@@ -21,7 +21,8 @@ use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
 /// The documented example configuration: its default campaign is the seed's 3 x 7 poses.
-pub const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
+pub const EXAMPLE_CONFIG: &str =
+    include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
 
 /// How the cell and the daemon are set up.
 #[derive(Debug, Clone)]

@@ -4,7 +4,10 @@ use scpcal::cli::mock_cell::control_command;
 use scpcal::mock::cell::{MockCell, MockCellConfig};
 
 fn transcript() -> Vec<(String, String)> {
-    let doc = include_str!("../../protocol/mock-cell.md");
+    let doc = include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/protocol/mock-cell.md"
+    ));
     let block = doc
         .split("```transcript\n")
         .nth(1)

@@ -1128,7 +1128,7 @@ async fn a_subscriber_that_stops_reading_is_dropped_and_nobody_waits_for_it() {
 
 /// `(direction, line)` pairs from the ```transcript blocks of `protocol/operator.md`.
 fn transcript_lines() -> Vec<(char, String)> {
-    let doc = include_str!("../../protocol/operator.md");
+    let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/operator.md"));
     let mut lines = Vec::new();
     let mut inside = false;
     for line in doc.lines() {
@@ -1198,7 +1198,7 @@ fn the_documented_transcripts_parse_as_documented() {
 
 #[test]
 fn the_documented_configuration_parses_and_is_the_default() {
-    let doc = include_str!("../../protocol/operator.md");
+    let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/operator.md"));
     let start = doc.find("```toml\n").expect("a toml block") + "```toml\n".len();
     let end = start + doc[start..].find("```").expect("block end");
     #[derive(serde::Deserialize)]

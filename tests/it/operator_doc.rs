@@ -82,7 +82,7 @@ struct Exchange {
 
 /// The `transcript` blocks: the exchanges, and the server lines shown without a request.
 fn documented() -> (Vec<Exchange>, Vec<Value>) {
-    let doc = include_str!("../../protocol/operator.md");
+    let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/operator.md"));
     let (mut exchanges, mut alone) = (Vec::new(), Vec::new());
     let mut inside = false;
     let mut request: Option<String> = None;

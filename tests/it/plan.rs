@@ -16,7 +16,7 @@ use scpcal::daemon::config::{self, PoseSource, Settings};
 use scpcal::daemon::plan::{campaign_request, plan_campaign, PlanSetupError};
 use scpcal::format::plan::{JigPoseSource, PlanFile};
 
-const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+const EXAMPLE: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
 
 fn settings() -> Settings {
     config::parse(EXAMPLE, "config/scpcal.toml").unwrap()

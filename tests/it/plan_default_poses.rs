@@ -11,7 +11,7 @@ use scpcal::core::sim::SimCell;
 use scpcal::daemon::config::{self, PoseSource, Settings};
 use scpcal::daemon::plan::plan_campaign;
 
-const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+const EXAMPLE: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
 
 fn settings(text: &str) -> Settings {
     config::parse(text, "config/scpcal.toml").unwrap()

@@ -7,7 +7,7 @@ use scpcal::devices::robot::config::SettleConfig;
 use scpcal::devices::robot::message::{Frame, Reply, Request};
 use scpcal::devices::robot::{ControllerMode, ControllerState};
 
-const DOC: &str = include_str!("../../protocol/robot.md");
+const DOC: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/robot.md"));
 
 fn wire_bytes(body: &str) -> usize {
     let mut out = BytesMut::new();

@@ -3,7 +3,7 @@
 
 use scpcal::core::profile::ExtractionSettings;
 
-const DOC: &str = include_str!("../../protocol/sensor.md");
+const DOC: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/sensor.md"));
 
 fn contract() -> &'static str {
     let start = DOC

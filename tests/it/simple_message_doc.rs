@@ -6,7 +6,10 @@ use scpcal::devices::robot::simple_message::frame::{ByteOrder, FrameCodec, WireF
 use scpcal::devices::robot::simple_message::message::{Body, Message, RobotMode, TriState};
 use tokio_util::codec::Decoder;
 
-const DOC: &str = include_str!("../../protocol/simple-message.md");
+const DOC: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/protocol/simple-message.md"
+));
 
 /// (name, format, bytes) of every ```hex block.
 fn examples() -> Vec<(String, WireFormat, Vec<u8>)> {

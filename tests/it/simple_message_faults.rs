@@ -381,7 +381,7 @@ fn fanuc_refuses_a_speed_cap_it_cannot_enforce_naming_the_register() {
 #[test]
 fn check_config_explains_what_the_controller_must_run_and_refuses_an_unenforceable_register() {
     use scpcal::cli::daemon::{check_config, CheckConfigArgs};
-    let example = include_str!("../../config/scpcal.toml");
+    let example = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("scpcal.toml");
     let with_link = |link: &str| {

@@ -4,7 +4,7 @@ use scpcal::core::sim::TruthFile;
 use scpcal::daemon::store::{CalibrationRecord, CampaignRecord};
 
 fn json_blocks() -> Vec<&'static str> {
-    include_str!("../../protocol/state.md")
+    include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/state.md"))
         .split("```json\n")
         .skip(1)
         .filter_map(|rest| rest.split("```").next())

@@ -23,7 +23,7 @@ fn seeded(cases: u32) -> Config {
 
 /// The documented packages, concatenated (a whole handshake and stream).
 fn documented() -> Vec<u8> {
-    let doc = include_str!("../../protocol/ur.md");
+    let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/ur.md"));
     let mut bytes = Vec::new();
     let mut inside = false;
     for line in doc.lines() {

@@ -9,7 +9,7 @@ use scpcal::devices::robot::ur::state::{UrState, OUTPUT_VARIABLES};
 use scpcal::devices::robot::{LinkConfig, RobotLinkConfig};
 use std::f64::consts::{FRAC_PI_2, PI};
 
-const DOC: &str = include_str!("../../protocol/ur.md");
+const DOC: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/ur.md"));
 
 /// `(info string, body)` of every fenced block whose info string starts with `tag`.
 fn fenced(tag: &str) -> Vec<(String, String)> {

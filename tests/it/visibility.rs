@@ -13,7 +13,7 @@ use scpcal::core::visibility::{face_tilts_deg, noise_risk, MIN_FACE_TILT_DEG};
 use scpcal::daemon::config::{self, RawConfig};
 use std::path::PathBuf;
 
-const EXAMPLE: &str = include_str!("../../config/scpcal.toml");
+const EXAMPLE: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/config/scpcal.toml"));
 
 fn args(campaign: &str, placement: Option<&str>) -> VisibilityArgs {
     VisibilityArgs {
@@ -200,7 +200,7 @@ fn refusals_fall_as_the_sheet_tilts_against_the_strings() {
     }
 }
 
-const GUIDE: &str = include_str!("../../docs/integrator.md");
+const GUIDE: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/integrator.md"));
 
 /// `docs/integrator.md` quotes the simulated cell's placements and the default margins.
 #[test]

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 /// The commands of the walkthrough's ```sh block.
 fn walkthrough() -> Vec<String> {
-    let readme = include_str!("../../README.md");
+    let readme = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"));
     let start = readme
         .find("## Try the daemon by hand")
         .expect("the README has the walkthrough");

@@ -5,7 +5,10 @@
 //! operator over the operator port: start, move the jig when asked, accept. At the end it
 //! prints the report and the error of the accepted SCP against the simulated ground truth.
 
-use super::EXIT_FAILURE;
+mod modbus;
+mod outcome;
+pub mod verify;
+
 use crate::core::pose::Pose6;
 use crate::daemon::api::{Command, Event, Phase};
 use crate::daemon::config::{RawConfig, Settings};
@@ -16,13 +19,15 @@ use crate::devices::robot::LinkConfig;
 use crate::devices::robot::UrLinkConfig;
 use crate::mock::cell::{MockCell, MockCellConfig, RobotProtocol};
 use crate::mock::ur::MockUr;
+pub use outcome::DemoError;
+use outcome::{err, Finished};
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
 /// The documented example configuration: the demo runs its default campaign.
-const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
+const EXAMPLE_CONFIG: &str = include_str!("../../../config/scpcal.toml");
 
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
@@ -53,7 +58,7 @@ pub struct DemoArgs {
     /// After accepting, knock the simulated sensor on the flange by DX,DY,DZ (mm),DRX,DRY,DRZ
     /// (degrees), run `verify` and print its verdict and estimated SCP change as the last
     /// lines (`--json`: the member `verify`). `0,0,0,0,0,0` verifies an untouched sensor.
-    #[arg(long, value_name = "DX,DY,DZ,DRX,DRY,DRZ", value_parser = super::demo_verify::parse_bump, allow_hyphen_values = true)]
+    #[arg(long, value_name = "DX,DY,DZ,DRX,DRY,DRZ", value_parser = verify::parse_bump, allow_hyphen_values = true)]
     pub bump_sensor: Option<Pose6>,
     /// The interface the demo drives the campaign through: the operator port, or the PLC's
     /// Modbus TCP register map (`protocol/modbus.md`) as a PLC would.
@@ -119,24 +124,6 @@ fn genicam_peer(
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-#[error("demo: {0}")]
-pub struct DemoError(String);
-
-impl DemoError {
-    pub fn new(message: String) -> Self {
-        DemoError(message)
-    }
-
-    pub fn exit_code(&self) -> u8 {
-        EXIT_FAILURE
-    }
-}
-
-pub(super) fn err(e: impl std::fmt::Display) -> DemoError {
-    DemoError(e.to_string())
-}
-
 pub fn run(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -191,11 +178,11 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
     let _genicam = genicam_peer(&cell, &cell_config, args, &mut raw)?;
     let gocator = match args.sensor {
         DemoSensor::Gocator => {
-            let mock = super::gocator_peer::start(cell.crossing_source(), &cell_config)
+            let mock = crate::cli::gocator_peer::start(cell.crossing_source(), &cell_config)
                 .await
                 .map_err(err)?;
-            let standoff = super::gocator_peer::standoff_mm(&cell_config);
-            super::gocator_peer::point_link_at(&mock, standoff, &mut raw.links.sensor);
+            let standoff = crate::cli::gocator_peer::standoff_mm(&cell_config);
+            crate::cli::gocator_peer::point_link_at(&mock, standoff, &mut raw.links.sensor);
             Some(mock)
         }
         _ => None,
@@ -256,23 +243,19 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
         ) {
             Ok(()) => match match modbus_addr {
                 Some(modbus) => {
-                    super::demo_modbus::drive(&cell, modbus, &operator_addr.to_string(), progress)
-                        .await
+                    modbus::drive(&cell, modbus, &operator_addr.to_string(), progress).await
                 }
                 None => drive(&cell, &operator_addr.to_string(), progress).await,
             } {
                 Ok(mut finished) => match &args.bump_sensor {
-                    Some(bump) => super::demo_verify::bump_and_verify(
-                        &cell,
-                        &operator_addr.to_string(),
-                        bump,
-                        progress,
-                    )
-                    .await
-                    .map(|v| {
-                        finished.verify = Some(v);
-                        finished
-                    }),
+                    Some(bump) => {
+                        verify::bump_and_verify(&cell, &operator_addr.to_string(), bump, progress)
+                            .await
+                            .map(|v| {
+                                finished.verify = Some(v);
+                                finished
+                            })
+                    }
                     None => Ok(finished),
                 },
                 Err(e) => Err(e),
@@ -323,17 +306,6 @@ fn kuka_peer(
         }),
     };
     Ok(Some(server))
-}
-
-/// What the operator's session ends with: the result and the acceptance reply.
-pub(super) struct Finished {
-    pub(super) result: serde_json::Value,
-    pub(super) accepted: serde_json::Value,
-    pub(super) sensor: Pose6,
-    /// The campaign's wall-clock time, start to result, seconds.
-    pub(super) campaign_s: f64,
-    /// `--bump-sensor`: the verification after the bump.
-    pub(super) verify: Option<super::demo_verify::BumpVerified>,
 }
 
 /// The identified SCP's error against the simulated truth: position (mm) and rx, ry, rz (deg).
@@ -388,7 +360,7 @@ fn print_json(finished: &Finished, truth: &Pose6, out: &mut dyn Write) -> Result
         "error": {"position_mm": d_pos, "rx_deg": d_ang[0], "ry_deg": d_ang[1], "rz_deg": d_ang[2]},
         "campaign_s": finished.campaign_s,
     });
-    let summary = super::demo_verify::with_verify_members(summary, finished.verify.as_ref());
+    let summary = verify::with_verify_members(summary, finished.verify.as_ref());
     writeln!(
         out,
         "{}",
@@ -445,7 +417,7 @@ fn print_text(
     )
     .map_err(err)?;
     match verify {
-        Some(v) => super::demo_verify::print_text(v, finished.campaign_s, out),
+        Some(v) => verify::print_text(v, finished.campaign_s, out),
         None => Ok(()),
     }
 }

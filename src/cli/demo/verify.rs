@@ -2,26 +2,12 @@
 //! the flange (the mock cell's `bump-sensor`), run `verify` over the operator port as an
 //! operator would, and end with its verdict and the estimated SCP change.
 
-use super::demo::DemoError;
+use super::outcome::{err, BumpVerified, DemoError};
 use crate::core::pose::Pose6;
-use crate::daemon::api::{Command, Reply, Verified};
+use crate::daemon::api::{Command, Reply};
 use crate::daemon::operator::OperatorClient;
 use crate::mock::cell::MockCell;
 use std::io::Write;
-
-/// What the verification after the bump gave.
-pub struct BumpVerified {
-    pub bump: Pose6,
-    /// The `verify` reply's `result`.
-    pub reply: serde_json::Value,
-    pub typed: Verified,
-    /// Wall-clock time of `verify`, seconds.
-    pub verify_s: f64,
-}
-
-fn err(e: impl std::fmt::Display) -> DemoError {
-    DemoError::new(e.to_string())
-}
 
 /// `DX,DY,DZ,DRX,DRY,DRZ`: six finite numbers, mm and degrees.
 pub fn parse_bump(text: &str) -> Result<Pose6, String> {
@@ -107,7 +93,7 @@ pub fn print_text(v: &BumpVerified, campaign_s: f64, out: &mut dyn Write) -> Res
             writeln!(
                 out,
                 "estimated change: {}",
-                super::ctl::print_verify::change_line(test)
+                crate::cli::ctl::print_verify::change_line(test)
             )
             .map_err(err)
         }

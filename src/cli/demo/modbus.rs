@@ -4,7 +4,7 @@
 //!
 //! Poses are `trans-rz-ry-rx` (`T = Trans(x,y,z)·Rz(rz)·Ry(ry)·Rx(rx)`), mm and degrees.
 
-use super::demo::{err, DemoError, Finished};
+use super::outcome::{err, DemoError, Finished};
 use crate::daemon::job::{JobCommand, JobState, ResultCode};
 use crate::daemon::plc::modbus::client::{Inputs, JobClient};
 use crate::daemon::plc::modbus::map::ir;
