@@ -36,7 +36,7 @@
 //! daemon's. A bench, not a test: it reports, it asserts only that every run completed.
 
 #[allow(dead_code)]
-#[path = "../tests/it/live_daemon.rs"]
+#[path = "../tests/it/harness/live.rs"]
 mod live_daemon;
 
 use live_daemon::{raw_config, run_campaign, start_cell, LiveDaemon, Options, Outcome};

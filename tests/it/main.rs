@@ -1,64 +1,23 @@
-//! The one integration-test binary; each module covers one area.
-mod campaign_events;
-mod config_reference;
-mod daemon_e2e;
-mod daemon_harness;
-mod dataset_doc;
+//! The one integration-test binary. One folder per area (docs/architecture.md, "Tests", says
+//! which); `harness/` is the one set of shared helpers.
+mod harness;
+mod house;
 mod decoders;
-mod export;
-mod faults;
-mod five_point_sim;
-mod genicam_link;
-mod genicam_payload;
-mod geometry_doc;
-mod gocator_campaign;
-mod gocator_decoders;
-mod gocator_doc;
-mod gocator_frame;
-mod gocator_link;
-mod guard_defects;
-mod hostile;
-mod kuka_checks;
-mod kuka_decoders;
-mod kuka_doc;
-mod kuka_krl;
-mod kuka_link;
-mod layering;
-mod live_daemon;
-mod man_and_version;
-mod ml_cli;
-mod ml_coverage;
-mod ml_validation;
-mod ml_vs_seed;
-mod mock_cell_doc;
-mod modbus;
-mod modbus_python;
-mod motion_safety;
-mod msrv;
 mod operator;
-mod operator_doc;
-mod plan;
-mod plan_default_poses;
-mod power_loss;
-mod robot_doc;
-mod robot_link;
-mod sensor_doc;
-mod sensor_drop;
-mod sensor_link;
-mod simple_message;
-mod simple_message_doc;
-mod simple_message_faults;
-mod slow_subscriber;
-mod solve_cli;
-mod solve_report_doc;
-mod start_up;
-mod state_doc;
-mod stuck_motion;
-mod ur_daemon;
-mod ur_decoders;
-mod ur_doc;
-mod ur_link;
-mod ur_python;
-mod verify;
-mod visibility;
-mod walkthrough;
+mod daemon;
+mod robot;
+mod ur;
+mod kuka;
+mod sensor;
+mod gocator;
+mod plc;
+mod identify;
+mod results;
+
+// The old root paths, until the tests name the folders (next commit).
+#[allow(unused_imports)]
+use harness::daemon as daemon_harness;
+#[allow(unused_imports)]
+use harness::live as live_daemon;
+#[allow(unused_imports)]
+use plc::modbus;

@@ -16,7 +16,7 @@
 mod checks;
 
 #[allow(dead_code)]
-#[path = "../../../tests/it/kuka_checks.rs"]
+#[path = "../../../tests/it/kuka/kuka_checks.rs"]
 mod kuka_checks;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,6 @@
+//! The one harness: a mock cell on real sockets, a daemon pointed at it (in this process or as
+//! a child process), an operator client, the event stream, and what a campaign left on disk.
+//! Every test that runs a daemon takes these; a helper two areas need lives here, not copied.
+
+pub mod daemon;
+pub mod live;

@@ -1,0 +1,7 @@
+//! The laser sensor links: the line sensor protocol and GenICam (payload decoders; the link
+//! against aravis's emulator under the `genicam` feature).
+
+pub mod genicam_link;
+pub mod genicam_payload;
+pub mod sensor_doc;
+pub mod sensor_link;
