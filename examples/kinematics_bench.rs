@@ -12,8 +12,9 @@
 //! Planned as the daemon plans: whole-arm viewpoints (the default `ViewpointRanges`, 400
 //! candidates per placement) around where the jig is believed to stand (its pose measured at
 //! the taught pose, carried by the nominal robot and SCP); measured as a campaign measures: a
-//! pose the true sensor cannot see is lost, one the quality gate refuses is retaken twice and
-//! then skipped (the counts are printed).
+//! pose the true sensor cannot see is lost, one the quality gate refuses is retaken as often as
+//! `[campaign] retakes` says (the documented configuration's; the gate is the core's
+//! `QualityGate`, as the engine runs it) and then skipped (the counts are printed).
 //!
 //! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N);
 //! `-- --decompose N --repeats R`: the planned campaign's prediction against R noise draws;
@@ -24,7 +25,7 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use scpcal::core::align::rigid_aligned_rms;
 use scpcal::core::data::{CalibrationData, Sample};
-use scpcal::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
+use scpcal::core::five_point::QualityGate;
 use scpcal::core::identify::ml::{self, MlOptions, MlState};
 use scpcal::core::identify::prior::PriorOptions;
 use scpcal::core::identify::selection::{default_candidates, select_kinematics};
@@ -43,13 +44,27 @@ const CALIBRATION: usize = 6;
 /// Whole-arm viewpoint candidates drawn per calibration placement for the design.
 const CANDIDATES: usize = 400;
 const VALIDATION_POSES: usize = 20;
-/// Retakes of a pose the quality gate refuses before a campaign skips it (`[campaign] retakes`).
-const RETAKES: usize = 2;
 const JIG_SIGMA_MM: f64 = 0.05;
 /// A kinematic model must predict the held-out placements this much better than SCP only.
 const MIN_GAIN: f64 = scpcal::core::identify::selection::DEFAULT_MIN_RELATIVE_GAIN;
 const MAX_ANGLE_ERROR_DEG: f64 = 0.05;
 const MAX_LENGTH_ERROR_MM: f64 = 0.5;
+
+/// What a campaign on this cell applies, from the documented configuration
+/// (`config/scpcal.toml`): the quality gate as `[campaign]` sets it (retakes and the `h1`
+/// disagreement) and the extraction settings. Read once.
+fn configured() -> &'static (QualityGate, ExtractionSettings) {
+    static CONFIGURED: std::sync::OnceLock<(QualityGate, ExtractionSettings)> =
+        std::sync::OnceLock::new();
+    CONFIGURED.get_or_init(|| {
+        let settings = scpcal::daemon::config::parse(
+            include_str!("../config/scpcal.toml"),
+            "config/scpcal.toml",
+        )
+        .expect("the documented configuration is valid");
+        (settings.campaign.quality_gate(), settings.extraction)
+    })
+}
 
 fn taught(name: &str, q: [f64; 6]) -> PlacementConfig {
     PlacementConfig {
@@ -184,8 +199,8 @@ fn viewpoints(
         taught_rad: &pl.taught_joints_rad,
         joint_min_rad: &limits.0,
         joint_max_rad: &limits.1,
-        extraction: &scpcal::core::profile::ExtractionSettings::default(),
-        gate: &FivePointTolerances::default(),
+        extraction: &configured().1,
+        gate: &configured().0.tolerances(),
         sensor_sigma_mm: cell.config.sensor_sigma_mm,
     };
     let mut rng = StdRng::seed_from_u64(seed);
@@ -249,20 +264,19 @@ impl Bench {
 
     /// Measures configurations (actual joints) per calibration placement with noise, as a
     /// campaign would: a pose the true sensor cannot use (a string out of view) is lost; one
-    /// whose points the campaign refuses (the extraction's shape checks, then the quality gate:
-    /// the jig's pose from five points, labelling unknown; default settings) is measured again
-    /// up to [`RETAKES`] times, then skipped.
+    /// whose points the campaign refuses (the extraction's shape checks, then the core's
+    /// quality gate, both as configured: see [`configured`]) is measured again up to the
+    /// configured retakes, then skipped.
     fn dataset(&self, poses: &[Vec<Vec<f64>>], seed: u64) -> CalibrationData {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut samples = Vec::new();
         let (mut unseen, mut retakes, mut skipped, mut total) = (0, 0, 0, 0);
-        let tolerances = FivePointTolerances::default();
-        let extraction = ExtractionSettings::default();
+        let (gate, extraction) = configured();
         for (p, qs) in poses.iter().enumerate() {
             for (k, q) in qs.iter().enumerate() {
                 total += 1;
                 let mut accepted = None;
-                for attempt in 0..=RETAKES {
+                for attempt in 0..=gate.retakes {
                     let Some(points) = self.cell.measure(p, q, &mut rng) else {
                         break;
                     };
@@ -272,19 +286,14 @@ impl Bench {
                         timestamp_us: 0,
                         points_sensor: points.to_vec(),
                     };
-                    let gate =
-                        label_reported_points(&reported, &self.cell.jig_nominal, &extraction)
+                    let refused =
+                        label_reported_points(&reported, &self.cell.jig_nominal, extraction)
                             .map_err(|e| e.to_string())
                             .and_then(|e| {
-                                jig_pose_from_five_points(
-                                    &self.cell.jig_nominal,
-                                    &e.points,
-                                    Labelling::Unknown,
-                                    &tolerances,
-                                )
-                                .map_err(|e| e.to_string())
+                                gate.check(&self.cell.jig_nominal, &e.points)
+                                    .map_err(|e| e.to_string())
                             });
-                    if gate.is_ok() {
+                    if refused.is_ok() {
                         accepted = Some(points);
                         break;
                     }
@@ -303,7 +312,8 @@ impl Bench {
         }
         if unseen + retakes + skipped > 0 {
             println!(
-                "  of {total} poses: {unseen} not seen by the true sensor, {retakes} retakes, {skipped} skipped after {RETAKES} retakes"
+                "  of {total} poses: {unseen} not seen by the true sensor, {retakes} retakes, {skipped} skipped after {} retakes",
+                gate.retakes
             );
         }
         CalibrationData {

@@ -12,7 +12,9 @@
 //!     derivatives of the flange pose with respect to every kinematic parameter.
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
 //!   - [`core::five_point`]: the jig's pose in the sensor frame from the five points of one
-//!     profile (the seed's closed form, refined by least squares).
+//!     profile (the seed's closed form, refined by least squares), and the campaign's quality
+//!     gate on it ([`core::five_point::QualityGate`]: engine, `scpcal visibility` and the
+//!     kinematics bench call the same one).
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
 //!   - [`core::identify`]: the unknowns ([`core::identify::ParamId`]) and the estimators; the
@@ -87,7 +89,9 @@
 //!   [`daemon::verifications`]: every `verify` kept in the state directory, the last one
 //!   being what the PLC interface shows.
 //! - [`cli`]: the commands behind `src/main.rs` (`cli::ctl`: the operator's client, split
-//!   into arguments and dispatch, printing, following the event stream, output).
+//!   into arguments and dispatch, printing, following the event stream, output; `cli::demo`:
+//!   the demo campaign, driven as an operator, as a PLC (`demo/modbus.rs`) or with a bump and
+//!   `verify` (`demo/verify.rs`)).
 //!
 //! Beside the code: `docs/architecture.md` (the floors, the invariants, where to start
 //! reading), `protocol/` (every wire and file format, and `geometry.md`: the frames and

@@ -13,7 +13,7 @@
 //! points.
 
 use super::{EXIT_CONFIG, EXIT_DATA, EXIT_FAILURE};
-use crate::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
+use crate::core::five_point::FivePointTolerances;
 use crate::core::plan::candidates::shrunk_fov;
 use crate::core::pose::{Iso3, Pose6};
 use crate::core::profile::{label_reported_points, ReportedPoints};
@@ -165,10 +165,7 @@ pub fn parse_numbers(text: &str, what: &str, count: usize) -> Result<Vec<f64>, S
 
 /// The five-point tolerances of the daemon's quality gate.
 fn gate_tolerances(raw: &RawConfig) -> FivePointTolerances {
-    FivePointTolerances {
-        max_h1_disagreement_mm: raw.campaign.max_h1_disagreement_mm,
-        ..FivePointTolerances::default()
-    }
+    raw.campaign.quality_gate().tolerances()
 }
 
 /// The jig pose the user measured or gave, seen from the sensor at the taught pose.
@@ -199,13 +196,11 @@ fn measured_t_sensor_jig(
     };
     let extraction = label_reported_points(&reported, &settings.jig, &settings.extraction)
         .map_err(|e| VisibilityError::Points(e.to_string()))?;
-    let estimate = jig_pose_from_five_points(
-        &settings.jig,
-        &extraction.points,
-        Labelling::Unknown,
-        &gate_tolerances(raw),
-    )
-    .map_err(|e| VisibilityError::Points(format!("no jig pose: {e}")))?;
+    let (estimate, _) = raw
+        .campaign
+        .quality_gate()
+        .check(&settings.jig, &extraction.points)
+        .map_err(|e| VisibilityError::Points(format!("no jig pose: {e}")))?;
     Ok(Some(Pose6::from_isometry(&estimate.t_sensor_jig)))
 }
 

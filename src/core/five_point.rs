@@ -44,15 +44,17 @@
 //!
 //! The steps live in one file each: [`input`] (the checks of what comes in), [`closed_form`]
 //! (the hypotheses and the seed's choice), [`refine`] (the least-squares pose), [`ambiguity`]
-//! (whether another pose fits as well); this file holds the types and the function that runs
+//! (whether another pose fits as well), [`gate`] (the campaign's quality gate on top); this file holds the types and the function that runs
 //! them in order.
 
 mod ambiguity;
 mod closed_form;
+mod gate;
 mod input;
 mod refine;
 
 pub use closed_form::mirrored;
+pub use gate::QualityGate;
 
 use super::jig::{FivePoints, Jig, StringId};
 use super::pose::Iso3;

@@ -2,13 +2,22 @@
 //!
 //! - [`api`]: commands, status, events and errors of the campaign engine.
 //! - [`handle`]: the channel between the operator server and the engine.
+//! - [`engine`]: the campaign engine: phases, one pose at a time, retakes, pauses, STOP on
+//!   every abort and fault; the only caller of the robot and sensor links.
+//! - [`identify`]: the campaign's identification (the same `solve` as `scpcal solve`).
+//! - [`operator`]: the operator port (`protocol/operator.md`): server, client, token.
+//! - [`service`]: `scpcal serve`, the process skeleton (start-up order, systemd, SIGTERM).
 //! - [`config`]: the TOML configuration, parsed then validated.
-//! - [`store`]: the state directory: campaigns, calibrations, the active calibration.
+//! - [`store`]: the state directory: campaigns (progress record, journal, dataset, result),
+//!   calibrations, the active calibration.
 //! - [`records`]: the typed records it keeps (campaign, result, calibration).
-//! - [`atomic`]: crash-safe file replacement used by every persisted file.
+//! - [`verifications`]: every `verify` made, the trend's input.
+//! - [`atomic`]: crash-safe file replacement, used by every persisted file but the campaign
+//!   journal (appended, its torn last line dropped on reading).
 //! - [`job`]: the job state machine every interface shows (derived from the status).
 //! - [`plc`]: the cell PLC's interfaces to the job (Modbus TCP, `protocol/modbus.md`).
 //! - [`plan`]: the pose planner on a configured campaign (`scpcal plan`, preflight, generated poses).
+
 pub mod api;
 pub mod atomic;
 pub mod config;

@@ -7,7 +7,7 @@
 //! same identifiability rule the estimator applies
 //! ([`crate::core::identify::observability::predicted_covariance`]). It is what the estimator's
 //! spread will be if the noise figures are right and the jig is where it was assumed (the
-//! integration test `tests/it/plan.rs` checks it against repeated simulated runs).
+//! integration test `tests/it/identify/plan.rs` checks it against repeated simulated runs).
 
 use crate::core::identify::ml::{
     whitened_jacobian, HeldParam, MlError, MlState, NoiseModel, Unknown,

@@ -182,6 +182,16 @@ pub struct CampaignDefaults {
     pub max_h1_disagreement_mm: f64,
 }
 
+impl CampaignDefaults {
+    /// The quality gate these settings configure (`core::five_point::QualityGate`).
+    pub fn quality_gate(&self) -> crate::core::five_point::QualityGate {
+        crate::core::five_point::QualityGate {
+            retakes: self.retakes,
+            max_h1_disagreement_mm: self.max_h1_disagreement_mm,
+        }
+    }
+}
+
 impl Default for CampaignDefaults {
     fn default() -> Self {
         CampaignDefaults {

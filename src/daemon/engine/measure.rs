@@ -10,9 +10,6 @@ use super::motion::{after_failed_settle, move_may_be_on_its_way, stop_with_retry
 use super::persist::Persist;
 use super::{Devices, Next};
 use crate::core::data::Sample;
-use crate::core::five_point::{
-    jig_pose_from_five_points, mirrored, FivePointTolerances, Labelling,
-};
 use crate::core::jig::FivePoints;
 use crate::core::profile::{extract_five_points, label_reported_points};
 use crate::daemon::api::{Event, Phase};
@@ -132,23 +129,18 @@ pub fn extract(settings: &Settings, reading: &Measurement) -> Result<FivePoints,
         })
 }
 
-/// The quality gate: a jig pose from the five points whose two `h1` agree; the points come
-/// back labelled as the jig has them.
+/// The quality gate (`core::five_point::QualityGate`, as `[campaign]` configures it): a jig
+/// pose from the five points whose two `h1` agree; the points come back labelled as the jig
+/// has them.
 pub fn gate(
     settings: &Settings,
     points: &Result<FivePoints, GateRefusal>,
 ) -> Result<(SamplePose, FivePoints), GateRefusal> {
     let points = points.as_ref().map_err(|e| e.clone())?;
-    let tol = FivePointTolerances {
-        max_h1_disagreement_mm: settings.campaign.max_h1_disagreement_mm,
-        ..FivePointTolerances::default()
-    };
-    let est = jig_pose_from_five_points(&settings.jig, points, Labelling::Unknown, &tol)?;
-    let labelled = if est.mirrored {
-        mirrored(points)
-    } else {
-        *points
-    };
+    let (est, labelled) = settings
+        .campaign
+        .quality_gate()
+        .check(&settings.jig, points)?;
     Ok((SamplePose::from(&est), labelled))
 }
 

@@ -26,7 +26,8 @@
 //! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
 //! `preflight`, the checks before motion and the planning glue; `predict`, the
 //! prediction again from each placement's measured jig pose (listed poses); `measure`, a pose's
-//! measurement and the quality gate; `verify`; `check` (devices read, one trigger, no
+//! measurement and its retakes (the quality gate itself is the core's
+//! `core::five_point::QualityGate`); `verify`; `check` (devices read, one trigger, no
 //! motion); [`motion`], the motion the daemon may have outstanding and the STOP it asks the
 //! guard for; [`persist`], every store write on the blocking
 //! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.

@@ -1,112 +1,16 @@
 //! The daemon end to end over real sockets against the mock cell: full campaigns over TCP and
-//! over a pseudo-terminal serial link, operator mistakes mid-campaign, abort mid-move,
-//! accept/rollback history, SIGTERM mid-move, systemd notifications, the example
-//! configuration and `scpcal demo`.
+//! over a pseudo-terminal serial link, the status against the events, operator mistakes
+//! mid-campaign, abort mid-move, accept/rollback history, SIGTERM mid-move and resume, an
+//! accept cut short by a power loss, verify and its abort.
 
-use super::daemon_harness::*;
+use crate::harness::raw::Raw;
+use crate::harness::*;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::operator::ClientError;
 use scpcal::daemon::store::CalibrationRecord;
 use serde_json::Value;
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
 use std::time::Duration;
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-
-/// Runs the default campaign to the decision, checks the disk, the result against the mock's
-/// ground truth, and accepts it. Returns the campaign id.
-pub(super) async fn full_campaign(cell: &scpcal::mock::cell::MockCell, daemon: &Daemon) -> String {
-    let mut events = daemon.events().await;
-    let mut control = daemon.client().await;
-    assert_eq!(
-        cell.robot.counters().moves_received,
-        0,
-        "nothing moves before start"
-    );
-    let before = status(&mut control).await;
-    assert_eq!(before.campaign, None);
-    let started = control
-        .call(Command::Start { campaign: None })
-        .await
-        .unwrap();
-    let id = started["campaign"].as_str().unwrap().to_string();
-    assert_eq!(drive(&mut events, &mut control, cell).await, End::Decision);
-
-    let now = status(&mut control).await;
-    assert_eq!(
-        (now.robot.as_str(), now.sensor.as_str()),
-        ("connected", "connected")
-    );
-    let campaign = now.campaign.expect("a campaign");
-    assert_eq!(campaign.phase, Phase::AwaitingDecision);
-    let (record, dataset) = on_disk(&daemon.state_dir, &id);
-    let saved: BTreeSet<String> = events.saved.iter().cloned().collect();
-    assert_eq!(
-        sample_ids(&dataset),
-        saved,
-        "disk holds exactly what was reported"
-    );
-    assert_eq!(
-        saved.len() + record.skipped.len(),
-        21,
-        "every pose measured or skipped"
-    );
-    assert!(saved.len() >= 18, "few skips: {:?}", record.skipped);
-
-    let result = control
-        .call(Command::Result { campaign: None })
-        .await
-        .unwrap();
-    let found = result_sensor(&result);
-    let truth = cell.truth().sensor;
-    let d_pos =
-        ((found.x - truth.x).powi(2) + (found.y - truth.y).powi(2) + (found.z - truth.z).powi(2))
-            .sqrt();
-    assert!(
-        d_pos < 1.0,
-        "SCP origin off by {d_pos} mm: {found:?} vs {truth:?}"
-    );
-    for (f, t) in [
-        (found.rx, truth.rx),
-        (found.ry, truth.ry),
-        (found.rz, truth.rz),
-    ] {
-        assert!((f - t).abs() < 0.2, "{found:?} vs {truth:?}");
-    }
-    // The result carries its verdict, with the human report beside it; a failing one is
-    // refused without --force and the history records the forcing.
-    let verdict = result["result"]["report"]["verdict"]["verdict"]
-        .as_str()
-        .expect("the result carries a verdict")
-        .to_string();
-    assert!(
-        result["report_text"]
-            .as_str()
-            .is_some_and(|t| t.contains(&format!("verdict: {verdict}"))),
-        "{}",
-        result["report_text"]
-    );
-    let passed = verdict == "pass";
-    if !passed {
-        let refused = control
-            .call(Command::Accept { force: false })
-            .await
-            .expect_err("a failing result is refused");
-        assert!(
-            refused.to_string().contains("fails its verdict"),
-            "{refused}"
-        );
-    }
-    let accepted = control
-        .call(Command::Accept { force: !passed })
-        .await
-        .unwrap();
-    let history = control.call(Command::History).await.unwrap();
-    assert_eq!(history["active"], accepted["calibration"]);
-    assert_eq!(history["calibrations"][0]["verdict"], verdict.as_str());
-    assert_eq!(history["calibrations"][0]["forced"], !passed);
-    id
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_campaign_over_tcp_finds_the_true_sensor_pose() {
@@ -211,22 +115,6 @@ async fn the_status_already_shows_what_an_event_announced() {
     daemon.stop().await;
 }
 
-/// One raw request line and its reply, parsed.
-async fn raw_exchange(
-    reader: &mut BufReader<tokio::net::tcp::OwnedReadHalf>,
-    writer: &mut tokio::net::tcp::OwnedWriteHalf,
-    line: &[u8],
-) -> Value {
-    writer.write_all(line).await.unwrap();
-    writer.write_all(b"\n").await.unwrap();
-    let mut reply = String::new();
-    tokio::time::timeout(PATIENCE, reader.read_line(&mut reply))
-        .await
-        .expect("a reply in time")
-        .unwrap();
-    serde_json::from_str(&reply).unwrap_or_else(|e| panic!("reply {reply:?}: {e}"))
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
     // Slow motion, so that the mistakes all arrive while the robot moves to the second pose.
@@ -239,9 +127,7 @@ async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
     events.samples(1).await;
     let moves = cell.robot.counters().moves_received;
 
-    let stream = tokio::net::TcpStream::connect(daemon.addr).await.unwrap();
-    let (read, mut write) = stream.into_split();
-    let mut read = BufReader::new(read);
+    let mut raw = Raw::connect(daemon.addr).await;
     let cases: &[(&[u8], &str)] = &[
         (b"status", "bad_json"),
         (b"[\"status\"]", "bad_request"),
@@ -263,7 +149,7 @@ async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
         ),
     ];
     for (line, code) in cases {
-        let reply = raw_exchange(&mut read, &mut write, line).await;
+        let reply = raw.exchange(line).await;
         assert_eq!(reply["ok"], false, "{reply}");
         assert_eq!(
             reply["error"]["code"],
@@ -273,7 +159,7 @@ async fn operator_mistakes_mid_campaign_are_answered_and_change_nothing() {
         );
     }
     // The connection is still usable, the campaign is still measuring and nothing extra moved.
-    let reply = raw_exchange(&mut read, &mut write, b"{\"id\": 11, \"cmd\": \"status\"}").await;
+    let reply = raw.exchange(b"{\"id\": 11, \"cmd\": \"status\"}").await;
     assert_eq!(reply["ok"], true, "{reply}");
     assert_eq!(reply["result"]["campaign"]["phase"], "measuring", "{reply}");
     assert!(cell.robot.counters().moves_received <= moves + 1);
@@ -382,294 +268,6 @@ async fn accept_then_rollback_keeps_the_whole_history() {
         other => panic!("rollback to nothing: {other:?}"),
     }
     daemon.stop().await;
-}
-
-#[test]
-fn check_config_accepts_the_example_and_names_file_and_line_of_a_mistake() {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = std::process::Command::new(scpcal_bin())
-        .args(["check-config", "config/scpcal.toml"])
-        .current_dir(root)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{out:?}");
-    assert!(String::from_utf8_lossy(&out.stdout).contains("config/scpcal.toml: ok"));
-
-    let dir = tempfile::tempdir().unwrap();
-    let bad = EXAMPLE.replacen("[state]\n", "[state]\ncolour = \"red\"\n", 1);
-    assert_ne!(bad, EXAMPLE, "the example changed: update this test");
-    let line = bad.lines().position(|l| l.starts_with("colour")).unwrap() + 1;
-    let path = dir.path().join("broken.toml");
-    std::fs::write(&path, &bad).unwrap();
-    let out = std::process::Command::new(scpcal_bin())
-        .arg("check-config")
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(78), "{out:?}");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains(&format!("{}:{line}:", path.display())) && stderr.contains("colour"),
-        "{stderr}"
-    );
-    // `serve` refuses the same file with the same code, before anything starts.
-    let out = std::process::Command::new(scpcal_bin())
-        .arg("serve")
-        .arg("--config")
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(78), "{out:?}");
-}
-
-#[test]
-fn the_demo_runs_a_whole_campaign_and_prints_its_error() {
-    let out = std::process::Command::new(scpcal_bin())
-        .arg("demo")
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{out:?}");
-    let line = stdout
-        .lines()
-        .find(|l| l.starts_with("error against the simulated truth: position "))
-        .unwrap_or_else(|| panic!("no error line: {stdout}"));
-    let mm: f64 = line["error against the simulated truth: position ".len()..]
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(mm < 1.0, "{line}");
-    assert!(
-        stdout.contains("accepted calibration cal-000001"),
-        "{stdout}"
-    );
-    // A successful run prints nothing that reads as a failure, and names phases in words.
-    assert!(
-        !stdout.lines().any(|l| l.starts_with("error:")),
-        "a line starts with `error:` on success: {stdout}"
-    );
-    assert!(stdout.contains("phase: waiting for jig"), "{stdout}");
-    // The error line is the last one, and the verdict comes just before it.
-    assert_eq!(stdout.lines().last(), Some(line), "{stdout}");
-    let lines: Vec<&str> = stdout.lines().collect();
-    let verdict = lines
-        .iter()
-        .rposition(|l| l.starts_with("verdict: "))
-        .unwrap_or_else(|| panic!("no verdict line: {stdout}"));
-    assert!(
-        lines[verdict + 1..lines.len() - 1]
-            .iter()
-            .all(|l| l.starts_with("  - ")),
-        "only the verdict's reasons between it and the last line: {stdout}"
-    );
-}
-
-#[test]
-fn demo_json_prints_only_json_on_stdout() {
-    let out = std::process::Command::new(scpcal_bin())
-        .args(["demo", "--json"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{out:?}");
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let summary: serde_json::Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {stdout}"));
-    let mm = summary["error"]["position_mm"]
-        .as_f64()
-        .expect("an error figure");
-    assert!(mm < 1.0, "{summary}");
-    assert_eq!(
-        summary["accepted"]["calibration"], "cal-000001",
-        "{summary}"
-    );
-    // The progress went to stderr.
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("started campaign"), "{stderr}");
-}
-
-/// What systemd would receive: every datagram on the notify socket, read as it arrives (a
-/// full socket queue blocks the sender, so nobody may stop reading).
-struct Notifications {
-    heard: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
-    news: std::sync::Arc<tokio::sync::Notify>,
-    path: PathBuf,
-}
-
-/// What the test itself sends to the socket to mark "everything before this was read".
-const SENTINEL: &str = "TEST_SENTINEL=1";
-
-impl Notifications {
-    fn listen(path: &Path) -> Notifications {
-        let sock = tokio::net::UnixDatagram::bind(path).unwrap();
-        let heard = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let news = std::sync::Arc::new(tokio::sync::Notify::new());
-        let (into, told) = (heard.clone(), news.clone());
-        tokio::spawn(async move {
-            let mut buf = vec![0u8; 4096];
-            while let Ok(n) = sock.recv(&mut buf).await {
-                into.lock()
-                    .unwrap()
-                    .push(String::from_utf8_lossy(&buf[..n]).into_owned());
-                told.notify_waiters();
-            }
-        });
-        Notifications {
-            heard,
-            news,
-            path: path.to_path_buf(),
-        }
-    }
-
-    /// Everything heard since the last call, once it satisfies `done` (waits for the
-    /// datagrams, bounded by `PATIENCE`).
-    async fn until(&self, what: &str, done: impl Fn(&[String]) -> bool) -> Vec<String> {
-        let deadline = tokio::time::Instant::now() + PATIENCE;
-        loop {
-            // Registered before the check, so a datagram read in between still wakes it.
-            let news = self.news.notified();
-            {
-                let mut heard = self.heard.lock().unwrap();
-                if done(&heard) {
-                    return std::mem::take(&mut *heard);
-                }
-            }
-            if tokio::time::timeout_at(deadline, news).await.is_err() {
-                panic!(
-                    "waited too long for {what}: {:?}",
-                    self.heard.lock().unwrap()
-                );
-            }
-        }
-    }
-
-    /// Everything sent to the socket so far (by a process that has exited, say): the test
-    /// sends a datagram of its own and waits for it, so all sent before it has been read.
-    async fn all_sent(&self) -> Vec<String> {
-        let me = tokio::net::UnixDatagram::unbound().unwrap();
-        me.send_to(SENTINEL.as_bytes(), &self.path).await.unwrap();
-        let mut heard = self
-            .until("the test's own datagram", |h| {
-                h.iter().any(|m| m == SENTINEL)
-            })
-            .await;
-        heard.retain(|m| m != SENTINEL);
-        heard
-    }
-
-    /// Everything heard in the next `period`: for a rate (watchdog pings per second), where the
-    /// period is what is measured.
-    async fn during(&self, period: Duration) -> Vec<String> {
-        tokio::time::sleep(period).await;
-        std::mem::take(&mut *self.heard.lock().unwrap())
-    }
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn systemd_is_told_ready_status_and_watchdog_and_sigterm_ends_it_cleanly() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = dir.path().join("scpcal.toml");
-    write_config(
-        &config(&cell, &dir.path().join("state"), RobotLink::Tcp),
-        &cfg,
-    );
-    let sock_path = dir.path().join("notify.sock");
-    let heard = Notifications::listen(&sock_path);
-    let env = [("NOTIFY_SOCKET", sock_path.display().to_string())];
-    // WatchdogSec=0.4: pings every 200 ms.
-    let mut daemon = ChildDaemon::spawn(&cfg, &env, Some(400_000)).await;
-
-    let first = heard
-        .until("READY=1", |h| {
-            h.iter().any(|m| m.lines().any(|l| l == "READY=1"))
-        })
-        .await;
-    let ready = first
-        .iter()
-        .position(|m| m.lines().any(|l| l == "READY=1"))
-        .unwrap_or_else(|| panic!("no READY=1: {first:?}"));
-    assert!(
-        first[..ready].iter().all(|m| !m.contains("WATCHDOG=1")),
-        "no watchdog ping before READY: {first:?}"
-    );
-    // READY means the operator port answers (it was bound before).
-    let mut control = client(daemon.addr).await;
-    assert_eq!(status(&mut control).await.campaign, None);
-
-    let idle = heard.during(Duration::from_millis(1500)).await;
-    let pings = idle.iter().filter(|m| m.contains("WATCHDOG=1")).count();
-    assert!((4..=10).contains(&pings), "pings at ~200 ms: {idle:?}");
-    assert!(
-        idle.iter()
-            .chain(&first)
-            .any(|m| m.contains("STATUS=robot: not checked, sensor: not checked")),
-        "{first:?} {idle:?}"
-    );
-
-    let mut events = Events::subscribe(daemon.addr).await;
-    start_named(&mut control, QUICK).await;
-    events.samples(2).await;
-    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
-    let busy = heard
-        .until("two pings and the campaign's STATUS", |h| {
-            h.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 2
-                && h.iter().any(|m| {
-                    m.contains("STATUS=robot: connected, sensor: connected, campaign 000001-quick")
-                })
-        })
-        .await;
-    assert!(
-        busy.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 2,
-        "pings while measuring: {busy:?}"
-    );
-    assert!(
-        busy.iter().any(
-            |m| m.contains("STATUS=robot: connected, sensor: connected, campaign 000001-quick")
-        ),
-        "{busy:?}"
-    );
-
-    daemon.terminate();
-    let exit = daemon.wait(Duration::from_secs(10)).await;
-    assert!(exit.success(), "{exit}");
-    let last = heard.all_sent().await;
-    assert!(
-        last.iter().any(|m| m.lines().any(|l| l == "STOPPING=1")),
-        "{last:?}"
-    );
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn no_ready_when_the_state_directory_is_unusable() {
-    let cell = start_cell(3000.0, false).await;
-    let dir = tempfile::tempdir().unwrap();
-    // A file where the state directory should be: not writable as a directory, even for root.
-    let state = dir.path().join("state");
-    std::fs::write(&state, b"not a directory").unwrap();
-    let cfg = dir.path().join("scpcal.toml");
-    write_config(&config(&cell, &state, RobotLink::Tcp), &cfg);
-    let sock_path = dir.path().join("notify.sock");
-    let heard = Notifications::listen(&sock_path);
-    let out = tokio::process::Command::new(scpcal_bin())
-        .arg("serve")
-        .arg("--config")
-        .arg(&cfg)
-        .env("NOTIFY_SOCKET", &sock_path)
-        .output()
-        .await
-        .unwrap();
-    // A configuration error (78, in the unit's RestartPreventExitStatus), found by the same
-    // validation `check-config` runs, so systemd does not restart-loop on it.
-    assert_eq!(out.status.code(), Some(78), "{out:?}");
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("state.directory: ")
-            && String::from_utf8_lossy(&out.stderr).contains("exists and is not a directory"),
-        "{out:?}"
-    );
-    let heard = heard.all_sent().await;
-    assert!(heard.iter().all(|m| !m.contains("READY=1")), "{heard:?}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -811,94 +409,4 @@ async fn verify_checks_the_active_calibration_and_abort_stops_it_mid_move() {
     let _ = status(&mut control).await;
     still.close(&cell);
     daemon.stop().await;
-}
-
-/// `check-config` and `serve` accept exactly the same files: each of a set of good and bad
-/// files is fed to both (serve with its shutdown already asked for, so a good file starts and
-/// stops at once). The joint limit beyond the robot client's cap is one `serve` used to refuse
-/// after `check-config` had passed it.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn check_config_and_serve_accept_the_same_files() {
-    /// The sensor address of `config/scpcal.toml`.
-    const SENSOR_ADDRESS: &str = "192.168.10.30:7500";
-    let dir = tempfile::tempdir().unwrap();
-    let state = dir.path().join("state");
-    let state_file = dir.path().join("a-file");
-    std::fs::write(&state_file, "not a directory").unwrap();
-    let good = EXAMPLE
-        .replacen("listen = \"127.0.0.1:7411\"", "listen = \"127.0.0.1:0\"", 1)
-        .replacen(
-            "directory = \"/var/lib/scpcal\"",
-            &format!("directory = {:?}", state.display().to_string()),
-            1,
-        );
-    assert_ne!(good, EXAMPLE, "the example changed: update this test");
-    let cases = [
-        ("good", good.clone(), true),
-        (
-            "unknown key",
-            good.replacen("[state]\n", "[state]\ncolour = 1\n", 1),
-            false,
-        ),
-        (
-            "limit beyond the client's cap",
-            good.replacen("joint_max_deg = [170.0,", "joint_max_deg = [1e9,", 1)
-                .replacen("joint_min_deg = [-170.0,", "joint_min_deg = [-1e9,", 1),
-            false,
-        ),
-        (
-            "non-loopback without a token",
-            good.replacen("listen = \"127.0.0.1:0\"", "listen = \"0.0.0.0:0\"", 1),
-            false,
-        ),
-        (
-            "robust loss for the seed",
-            good.replacen("method = \"ml\"", "method = \"seed\"", 1)
-                .replacen("robust = \"none\"", "robust = \"huber:2\"", 1),
-            false,
-        ),
-        (
-            "sensor address without a port",
-            good.replacen(
-                &format!("address = {SENSOR_ADDRESS:?}"),
-                &format!("address = {:?}", SENSOR_ADDRESS.split(':').next().unwrap()),
-                1,
-            ),
-            false,
-        ),
-        (
-            "state directory that is a file",
-            good.replacen(
-                &format!("directory = {:?}", state.display().to_string()),
-                &format!("directory = {:?}", state_file.display().to_string()),
-                1,
-            ),
-            false,
-        ),
-        (
-            "acceptance criteria that cannot judge",
-            format!("{good}\n[acceptance]\nvariance_factor_range = [3.0, 1.0]\n"),
-            false,
-        ),
-    ];
-    for (name, text, _) in &cases[1..] {
-        assert_ne!(text, &good, "{name}: the example changed: update this test");
-    }
-    for (name, text, expected) in cases {
-        let path = dir.path().join("scpcal.toml");
-        std::fs::write(&path, &text).unwrap();
-        let mut out = Vec::new();
-        let checked = scpcal::cli::daemon::check_config(
-            &scpcal::cli::daemon::CheckConfigArgs { file: path.clone() },
-            &mut out,
-        );
-        let (_stop, stopped) = tokio::sync::watch::channel(true);
-        let served = scpcal::daemon::service::serve_until(&path, stopped).await;
-        assert_eq!(
-            checked.is_ok(),
-            expected,
-            "{name}: check-config {checked:?}"
-        );
-        assert_eq!(served.is_ok(), expected, "{name}: serve {served:?}");
-    }
 }

@@ -14,7 +14,7 @@
 //!
 //! The table of outcomes is printed to stderr and written to `target/fault-table.md`.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use scpcal::core::jig::StringId;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::mock::cell::MockCell;
@@ -479,13 +479,17 @@ async fn drive_cell(
                     if fault == Fault::RobotLinkDropped {
                         cell.robot.drop_links();
                     }
+                    // Watched on the wire from here to the operator's `continue`: the
+                    // daemon's own status round trip and the jig's move happen in between.
                     let moves = cell.robot.counters().moves_received;
-                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    let _ = status(&mut control).await;
+                    cell.next_placement().ok_or("no next placement")?;
                     if cell.robot.counters().moves_received != moves {
                         return Err("the robot moved while waiting for the operator".into());
                     }
+                } else {
+                    cell.next_placement().ok_or("no next placement")?;
                 }
-                cell.next_placement().ok_or("no next placement")?;
                 control
                     .call(Command::Continue)
                     .await
@@ -579,11 +583,9 @@ async fn check_pause(
     reason: &str,
     log: &Log,
 ) -> Result<(), String> {
+    // Watched on the wire from the pause to the end of these checks, just before the operator's
+    // `resume` (the status round trip below included).
     let moves = cell.robot.counters().moves_received;
-    tokio::time::sleep(Duration::from_millis(150)).await;
-    if cell.robot.counters().moves_received != moves {
-        return Err(format!("the robot was sent a MOVE while paused ({reason})"));
-    }
     let targets = move_targets(cell);
     for (i, t) in targets.iter().enumerate() {
         if targets[..i].iter().any(|u| max_diff(t, u) < 1e-9) {
@@ -631,6 +633,9 @@ async fn check_pause(
     let campaign = status.campaign.ok_or("no campaign in the status")?;
     if campaign.phase != Phase::Paused || campaign.reason.as_deref() != Some(reason) {
         return Err(format!("status does not show the pause: {campaign:?}"));
+    }
+    if cell.robot.counters().moves_received != moves {
+        return Err(format!("the robot was sent a MOVE while paused ({reason})"));
     }
     Ok(())
 }

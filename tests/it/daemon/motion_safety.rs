@@ -8,7 +8,7 @@
 //! - The daemon never moves the robot at start-up, after a restart or after a reconnect
 //!   without an operator command, and never sends a MOVE twice on its own.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use proptest::prelude::*;
 use scpcal::daemon::api::{Command, Phase};
 use scpcal::daemon::config::Settings;
@@ -345,31 +345,29 @@ async fn nothing_moves_at_start_up_or_after_a_restart_until_the_operator_says_so
     let dir = tempfile::tempdir().unwrap();
     let raw = config(&cell, dir.path(), RobotLink::Tcp);
 
+    // From start-up to the operator's `start`, watched on the wire: not even a request.
     let daemon = Daemon::start(raw.clone()).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut control = daemon.client().await;
+    let mut events = daemon.events().await;
+    assert_eq!(status(&mut control).await.campaign, None);
     assert_eq!(
         cell.robot.counters().requests,
         0,
         "not even a request at start-up"
     );
-    let mut control = daemon.client().await;
-    let mut events = daemon.events().await;
     start_named(&mut control, QUICK).await;
     events.samples(2).await;
     daemon.stop().await;
 
+    // From the restart to the operator's `resume`, watched on the wire: no move.
     let moves = cell.robot.counters().moves_received;
+    let still = NoMotionWindow::open(&cell, "no move after a restart");
     let daemon = Daemon::start(raw).await;
     let mut control = daemon.client().await;
     let found = status(&mut control).await.campaign.unwrap();
     assert_eq!(found.phase, Phase::Interrupted);
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    assert_eq!(
-        cell.robot.counters().moves_received,
-        moves,
-        "no move after a restart"
-    );
     let mut events = daemon.events().await;
+    still.close(&cell);
     control.call(Command::Resume).await.unwrap();
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     assert!(cell.robot.counters().moves_received > moves);
@@ -420,14 +418,14 @@ async fn a_move_whose_reply_is_lost_is_never_sent_again_without_the_operator() {
     let (pose, target) = next_pose(&record, &dataset).unwrap();
     assert_eq!(pose, "A-02");
     assert_eq!(moves_to(&cell, &target), 1);
-    // The link is back (the client reconnected for the STOP); nothing moves on its own.
-    let moves = cell.robot.counters().moves_received;
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    assert_eq!(cell.robot.counters().moves_received, moves);
+    // The link is back (the client reconnected for the STOP); nothing moves on its own, watched
+    // on the wire up to the operator's `resume`.
+    let still = NoMotionWindow::open(&cell, "paused after a lost MOVE reply");
     assert_eq!(
         status(&mut control).await.robot.split(':').next(),
         Some("error")
     );
+    still.close(&cell);
     control.call(Command::Resume).await.unwrap();
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     assert_eq!(moves_to(&cell, &target), 2, "sent again once, after resume");

@@ -3,7 +3,7 @@
 //! every sample reported saved is there), the daemon is restarted, must not move on its own,
 //! must report the campaign as interrupted, and on `resume` must go on at the next pose.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use scpcal::daemon::api::{Command, Event, Phase};

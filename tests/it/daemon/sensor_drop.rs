@@ -3,7 +3,7 @@
 //! loss, the connection refused until someone fixes it, pauses the campaign: `faults.rs`.) The
 //! README's fault table states both.
 
-use crate::daemon_harness::{config, drive, start_cell, Daemon, End, RobotLink, QUICK};
+use crate::harness::{config, drive, start_cell, Daemon, End, RobotLink, QUICK};
 use scpcal::daemon::api::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

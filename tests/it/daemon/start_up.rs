@@ -2,7 +2,7 @@
 //! the next `start` (preflight reopens the stale connection once), and temporary files the
 //! atomic writer left behind when it was killed are removed when the daemon starts.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use scpcal::daemon::api::{Command, Phase};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

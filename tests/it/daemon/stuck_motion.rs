@@ -7,7 +7,7 @@
 //! The two reproductions of the issue run on the mock robot's fault hooks: a MOVE held on the
 //! wire past its timeout, and STOPs that do not get through while the motion never settles.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::config::RawConfig;
 use scpcal::daemon::operator::OperatorClient;
@@ -153,7 +153,7 @@ async fn a_jog_is_not_stopped_behind_the_operators_back_and_stop_pauses_without_
     // `stop` must find the step in the second MOVE's settle wait. Sent at once on the sample
     // event, it could reach a loaded engine before that MOVE went out; then the resumed
     // campaign's first MOVE was the second one and never settled (seen twice in full runs).
-    crate::daemon_harness::until("the second MOVE", || {
+    crate::harness::until("the second MOVE", || {
         cell.robot.counters().moves_received >= 2
     })
     .await;

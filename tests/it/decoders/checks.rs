@@ -2,7 +2,7 @@
 //! to the decoder the way the daemon does, and panics if an invariant breaks (a panic inside
 //! the decoder is of course also a failure).
 //!
-//! The same file is compiled into the proptests (`tests/it/decoders.rs`, run by CI on stable)
+//! The same file is compiled into the proptests (`tests/it/decoders/mod.rs`, run by CI on stable)
 //! and into the cargo-fuzz targets (`fuzz/fuzz_targets/*.rs`, `#[path]`-included), so the
 //! coverage-guided fuzzer and the test suite check exactly the same things.
 //!

@@ -1,6 +1,6 @@
 //! Shared by the daemon's end-to-end tests: a mock cell on real sockets, a configuration that
-//! points the daemon at it, and the daemon itself, either in this process (`service::run_on`)
-//! or as a child process (`scpcal serve`, for SIGKILL, SIGTERM and sd_notify).
+//! points the daemon at it, and the daemon itself in this process (`service::run_on`; the
+//! child process `scpcal serve` is in `child.rs`).
 //!
 //! Timeouts are short so that fault tests are quick: a silent device is given up on in a few
 //! hundred milliseconds rather than seconds.
@@ -18,11 +18,9 @@ use scpcal::format::journal::{self, JOURNAL_FILE};
 use scpcal::mock::cell::{MockCell, MockCellConfig};
 use serde_json::Value;
 use std::collections::BTreeSet;
-use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
-use std::sync::{mpsc, Arc};
+use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
@@ -429,6 +427,24 @@ impl NoMotionWindow {
     }
 }
 
+/// Probes until `probe` gives a value, and returns it: for a state only a request can read
+/// (the robot client's view of the controller, a reconnected link). Each probe is a real
+/// request; between probes a 2 ms pause keeps a loaded machine's cores free. Fails after
+/// [`PATIENCE`], naming `what`.
+pub async fn eventually<T>(what: &str, mut probe: impl AsyncFnMut() -> Option<T>) -> T {
+    let deadline = tokio::time::Instant::now() + PATIENCE;
+    loop {
+        if let Some(v) = probe().await {
+            return v;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "waited too long for {what}"
+        );
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+}
+
 /// Polls `f` every 2 ms until it is true.
 pub async fn until(what: &str, mut f: impl FnMut() -> bool) {
     let deadline = tokio::time::Instant::now() + PATIENCE;
@@ -439,147 +455,6 @@ pub async fn until(what: &str, mut f: impl FnMut() -> bool) {
         );
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-}
-
-/// Writes a configuration file for a child daemon.
-pub fn write_config(raw: &RawConfig, path: &Path) {
-    std::fs::write(path, toml::to_string(raw).expect("config serialises")).expect("write config");
-}
-
-/// `scpcal serve` as a child process; its stderr is read by a thread.
-pub struct ChildDaemon {
-    pub child: Child,
-    pub addr: SocketAddr,
-    pub stderr: mpsc::Receiver<String>,
-}
-
-/// The `scpcal` binary Cargo built for these tests.
-pub fn scpcal_bin() -> &'static str {
-    env!("CARGO_BIN_EXE_scpcal")
-}
-
-impl ChildDaemon {
-    /// Starts `scpcal serve --config FILE` (through `sh -c` when `watchdog_usec` is given, so
-    /// that `WATCHDOG_PID` can be the daemon's own pid, as systemd sets it) and waits until it
-    /// logs its operator address.
-    pub async fn spawn(config: &Path, env: &[(&str, String)], watchdog_usec: Option<u64>) -> Self {
-        let mut cmd = match watchdog_usec {
-            None => {
-                let mut c = std::process::Command::new(scpcal_bin());
-                c.arg("serve").arg("--config").arg(config);
-                c
-            }
-            Some(usec) => {
-                let mut c = std::process::Command::new("sh");
-                c.arg("-c")
-                    .arg(r#"WATCHDOG_PID=$$ WATCHDOG_USEC="$1" exec "$2" serve --config "$3""#)
-                    .arg("sh")
-                    .arg(usec.to_string())
-                    .arg(scpcal_bin())
-                    .arg(config);
-                c
-            }
-        };
-        cmd.env("RUST_LOG", "scpcal=info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
-        for (k, v) in env {
-            cmd.env(k, v);
-        }
-        let mut child = cmd.spawn().expect("scpcal serve starts");
-        let stderr = child.stderr.take().expect("piped stderr");
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { return };
-                if tx.send(line).is_err() {
-                    return;
-                }
-            }
-        });
-        let deadline = tokio::time::Instant::now() + PATIENCE;
-        let mut seen = Vec::new();
-        let addr = loop {
-            match rx.try_recv() {
-                Ok(line) => {
-                    if let Some(addr) = ready_address(&line) {
-                        break addr;
-                    }
-                    seen.push(line);
-                }
-                Err(mpsc::TryRecvError::Empty) => {
-                    if let Ok(Some(status)) = child.try_wait() {
-                        panic!("scpcal serve exited with {status}: {seen:#?}");
-                    }
-                    assert!(
-                        tokio::time::Instant::now() < deadline,
-                        "no ready line: {seen:#?}"
-                    );
-                    tokio::time::sleep(Duration::from_millis(2)).await;
-                }
-                Err(mpsc::TryRecvError::Disconnected) => panic!("stderr closed: {seen:#?}"),
-            }
-        };
-        ChildDaemon {
-            child,
-            addr,
-            stderr: rx,
-        }
-    }
-
-    pub fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
-    /// SIGKILL, as a power loss would end it.
-    pub fn kill(&mut self) {
-        self.child.kill().expect("SIGKILL");
-        self.child.wait().expect("reaped");
-    }
-
-    /// Sends SIGTERM.
-    pub fn terminate(&self) {
-        let status = std::process::Command::new("kill")
-            .arg("-TERM")
-            .arg(self.pid().to_string())
-            .status()
-            .expect("kill runs");
-        assert!(status.success(), "kill -TERM failed");
-    }
-
-    /// Waits for the process to exit on its own (up to `limit`).
-    pub async fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
-        let deadline = tokio::time::Instant::now() + limit;
-        loop {
-            if let Some(status) = self.child.try_wait().expect("try_wait") {
-                return status;
-            }
-            if tokio::time::Instant::now() >= deadline {
-                let log: Vec<String> = self.stderr.try_iter().collect();
-                panic!("the daemon did not exit within {limit:?}; its log: {log:#?}");
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-    }
-}
-
-impl Drop for ChildDaemon {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-/// The operator address from the service's "scpcal ready" log line.
-fn ready_address(line: &str) -> Option<SocketAddr> {
-    if !line.contains("scpcal ready") {
-        return None;
-    }
-    let rest = line.split("listen=").nth(1)?;
-    rest.split_whitespace().next()?.parse().ok()
 }
 
 /// The result's sensor pose, from a `result` reply.

@@ -2,7 +2,7 @@
 //! the robot and sensor protocols on 127.0.0.1, `service::run_on` drives them over those real
 //! sockets, and an operator client runs the default campaign through the operator port.
 //!
-//! Shared by `tests/it/hostile.rs` and the load bench (`benches/load.rs`, `#[path]`-included),
+//! Shared by `tests/it/operator/hostile.rs` and the load bench (`benches/load.rs`, `#[path]`-included),
 //! so both measure and attack exactly the same daemon.
 
 use scpcal::daemon::api::{Command, Event, Phase};

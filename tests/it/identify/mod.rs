@@ -11,7 +11,3 @@ pub mod plan;
 pub mod plan_default_poses;
 pub mod solve_cli;
 pub mod visibility;
-
-// Until the paths name it directly (next commit).
-#[allow(unused_imports)]
-use crate::results::dataset_doc;

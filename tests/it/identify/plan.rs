@@ -434,7 +434,7 @@ fn the_cli_prints_tables_and_the_plan_file() {
 fn the_documented_plan_file_parses() {
     let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/plan.md"))
         .expect("protocol/plan.md");
-    let blocks = super::dataset_doc::fenced_blocks(&doc, "json");
+    let blocks = crate::results::dataset_doc::fenced_blocks(&doc, "json");
     assert_eq!(
         blocks.len(),
         1,

@@ -1,5 +1,5 @@
 //! The invariants of the KUKA decoders under hostile input, shared by the proptests
-//! (`tests/it/kuka_decoders.rs`) and the cargo-fuzz targets `kuka_eki` and `kuka_kvp`: never a
+//! (`tests/it/kuka/kuka_decoders.rs`) and the cargo-fuzz targets `kuka_eki` and `kuka_kvp`: never a
 //! panic, every refusal a short non-empty message, and what is read is written back the same.
 
 use bytes::BytesMut;

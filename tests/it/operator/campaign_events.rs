@@ -4,7 +4,7 @@
 //! preflight, this cell's once each placement's first sample is in); and dataset samples that
 //! trace back to the sensor frame they came from.
 
-use crate::daemon_harness::{config, on_disk, start_cell, status, Daemon, RobotLink, QUICK};
+use crate::harness::{config, on_disk, start_cell, status, Daemon, RobotLink, QUICK};
 use scpcal::core::jig::StringId;
 use scpcal::daemon::api::{Command, Event, Phase, Prediction, RefusalKind};
 use scpcal::format::plan::JigPoseSource;
@@ -29,7 +29,7 @@ async fn a_quick_campaign_announces_retakes_the_next_placement_and_its_predictio
     })));
     let mut events = daemon.events().await;
     let mut control = daemon.client().await;
-    let id = crate::daemon_harness::start_named(&mut control, QUICK).await;
+    let id = crate::harness::start_named(&mut control, QUICK).await;
 
     let mut retakes = Vec::new();
     let mut predictions: Vec<Prediction> = Vec::new();
@@ -153,7 +153,7 @@ async fn a_quick_campaign_announces_retakes_the_next_placement_and_its_predictio
     let samples = json["samples"].as_array().unwrap();
     assert_eq!(
         samples.len() + record.skipped.len(),
-        3 * crate::daemon_harness::QUICK_POSES
+        3 * crate::harness::QUICK_POSES
     );
     assert_eq!(dataset.extras.samples.len(), samples.len());
     let now = std::time::SystemTime::now()

@@ -4,7 +4,8 @@
 //! garbage. Every one must be handled (an error line or a disconnect), and the campaign must
 //! end exactly as the same campaign does undisturbed, next to it, on an identical cell.
 
-use crate::live_daemon::{run_campaign, LiveDaemon, Options, Outcome};
+use crate::harness::live::{run_campaign, LiveDaemon, Options, Outcome};
+use crate::harness::raw::{code, Raw};
 use scpcal::daemon::api::Phase;
 use scpcal::daemon::operator::OperatorConfig;
 use serde_json::Value;
@@ -12,8 +13,7 @@ use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::net::TcpStream;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt};
 use tokio::time::timeout;
 
 const TOKEN: &str = "b1e0c94f7a3d4e28a5f6c7d8e9f0a1b2";
@@ -46,50 +46,6 @@ fn options() -> Options {
         token: Some(TOKEN.into()),
         ..Options::default()
     }
-}
-
-/// One raw connection, reading lines as the server sends them.
-struct Raw {
-    reader: BufReader<tokio::net::tcp::OwnedReadHalf>,
-    writer: tokio::net::tcp::OwnedWriteHalf,
-}
-
-impl Raw {
-    async fn connect(addr: SocketAddr) -> Raw {
-        let stream = timeout(PATIENCE, TcpStream::connect(addr))
-            .await
-            .expect("connect in time")
-            .expect("connect");
-        let (reader, writer) = stream.into_split();
-        Raw {
-            reader: BufReader::new(reader),
-            writer,
-        }
-    }
-
-    /// Sends bytes; a server that already closed may refuse them, which is fine.
-    async fn send(&mut self, bytes: &[u8]) -> bool {
-        self.writer.write_all(bytes).await.is_ok()
-    }
-
-    /// The next line as JSON, or `None` at the end of the stream.
-    async fn line(&mut self) -> Option<Value> {
-        let mut line = String::new();
-        let n = timeout(PATIENCE, self.reader.read_line(&mut line))
-            .await
-            .expect("a line or the end in time")
-            .unwrap_or(0);
-        (n > 0).then(|| serde_json::from_str(&line).unwrap_or_else(|e| panic!("{line}: {e}")))
-    }
-
-    /// Whether the server closes the connection (nothing more but the end).
-    async fn closed(&mut self) -> bool {
-        self.line().await.is_none()
-    }
-}
-
-fn code(reply: &Value) -> &str {
-    reply["error"]["code"].as_str().unwrap_or("")
 }
 
 fn is_ok(reply: &Value) -> bool {

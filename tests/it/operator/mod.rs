@@ -2,8 +2,12 @@
 //! campaign tells its operator, slow and hostile clients.
 
 pub mod campaign_events;
+pub mod commands;
+pub mod ctl;
 pub mod hostile;
+pub mod hostile_input;
 pub mod operator_doc;
-pub mod session;
 pub mod slow_subscriber;
 pub mod state_doc;
+pub mod subscription;
+pub mod transcripts;

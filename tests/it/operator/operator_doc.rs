@@ -8,7 +8,9 @@
 //! `operator.md` fails [`the_documented_examples_are_what_the_daemon_sends`] until it has an
 //! entry here and the scenario produces it.
 
-use crate::daemon_harness::{config, start_cell, Daemon, RobotLink, PATIENCE, QUICK};
+use crate::harness::raw::Raw;
+use crate::harness::{config, start_cell, Daemon, RobotLink, PATIENCE, QUICK};
+use crate::operator::transcripts::transcript_lines;
 use scpcal::core::jig::StringId;
 use scpcal::daemon::operator::protocol::StreamLine;
 use serde_json::{json, Value};
@@ -18,9 +20,7 @@ use std::os::unix::fs::PermissionsExt;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
-use tokio::net::TcpStream;
+use tokio::io::AsyncBufReadExt;
 
 /// The token of the document's transcript.
 const TOKEN: &str = "5f0c3e9a1b7d42c8a6e0f1d2c3b4a596";
@@ -80,31 +80,23 @@ struct Exchange {
     reply: Value,
 }
 
-/// The `transcript` blocks: the exchanges, and the server lines shown without a request.
+/// The `transcript` blocks (read by [`transcript_lines`]): the exchanges, and the server lines
+/// shown without a request.
 fn documented() -> (Vec<Exchange>, Vec<Value>) {
-    let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/operator.md"));
     let (mut exchanges, mut alone) = (Vec::new(), Vec::new());
-    let mut inside = false;
     let mut request: Option<String> = None;
-    for line in doc.lines() {
-        if line.starts_with("```") {
-            inside = line.trim() == "```transcript";
+    for (direction, line) in transcript_lines() {
+        if direction == '>' {
+            request = Some(line);
             continue;
         }
-        if !inside {
-            continue;
-        }
-        if let Some(rest) = line.strip_prefix("> ") {
-            request = Some(rest.to_string());
-        } else if let Some(rest) = line.strip_prefix("< ") {
-            let value: Value = serde_json::from_str(rest).unwrap_or_else(|e| panic!("{rest}: {e}"));
-            match request.take() {
-                Some(request) => exchanges.push(Exchange {
-                    request,
-                    reply: value,
-                }),
-                None => alone.push(value),
-            }
+        let value: Value = serde_json::from_str(&line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        match request.take() {
+            Some(request) => exchanges.push(Exchange {
+                request,
+                reply: value,
+            }),
+            None => alone.push(value),
         }
     }
     (exchanges, alone)
@@ -221,43 +213,6 @@ impl Live {
     }
 }
 
-/// A client speaking raw lines, as any program may.
-struct Raw {
-    reader: BufReader<OwnedReadHalf>,
-    writer: OwnedWriteHalf,
-}
-
-impl Raw {
-    async fn connect(addr: SocketAddr) -> Raw {
-        let (r, w) = TcpStream::connect(addr)
-            .await
-            .expect("operator port")
-            .into_split();
-        Raw {
-            reader: BufReader::new(r),
-            writer: w,
-        }
-    }
-
-    async fn line(&mut self) -> Option<Value> {
-        let mut text = String::new();
-        let n = tokio::time::timeout(PATIENCE, self.reader.read_line(&mut text))
-            .await
-            .expect("a line in time")
-            .expect("read");
-        (n > 0).then(|| serde_json::from_str(&text).unwrap_or_else(|e| panic!("{text}: {e}")))
-    }
-
-    /// Sends one request line and returns the reply line.
-    async fn send(&mut self, request: &str) -> Value {
-        self.writer
-            .write_all(format!("{request}\n").as_bytes())
-            .await
-            .expect("write");
-        self.line().await.expect("a reply")
-    }
-}
-
 /// A connection that asks and files every reply.
 struct Operator {
     raw: Raw,
@@ -279,7 +234,7 @@ impl Operator {
         if let (Some(r), Value::Object(a)) = (request.as_object_mut(), args) {
             r.extend(a);
         }
-        let reply = self.raw.send(&request.to_string()).await;
+        let reply = self.raw.reply(&request.to_string()).await;
         assert_eq!(reply["ok"], true, "{cmd}: {reply}");
         live.keep(format!("reply:{cmd}"), reply.clone());
         reply
@@ -296,7 +251,7 @@ struct Stream {
 impl Stream {
     async fn open(addr: SocketAddr, live: &mut Live) -> Stream {
         let mut raw = Raw::connect(addr).await;
-        let ack = raw.send(r#"{"id":1,"cmd":"subscribe"}"#).await;
+        let ack = raw.reply(r#"{"id":1,"cmd":"subscribe"}"#).await;
         assert_eq!(ack["result"]["subscribed"], true, "{ack}");
         live.keep("reply:subscribe".into(), ack);
         let lines = Arc::new(Mutex::new(Vec::new()));
@@ -411,7 +366,7 @@ async fn live_lines() -> Live {
     op.ask(&mut live, "stop", json!({})).await;
     for e in documented().0 {
         if e.reply["ok"] == false {
-            let reply = op.raw.send(&e.request).await;
+            let reply = op.raw.reply(&e.request).await;
             if let Some(key) = key_of(&reply, None) {
                 live.keep(key, reply);
             }

@@ -8,7 +8,7 @@
 //! (accepted connections inherit it), and the slow subscriber's receive buffer is 4 KiB. The
 //! figures go to `target/slow-subscriber.txt`.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use scpcal::daemon::config::{RawCampaign, RawConfig, RawPlacement, Settings};
 use scpcal::daemon::service::{self, ServeError};
 use scpcal::mock::cell::MockCell;

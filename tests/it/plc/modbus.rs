@@ -3,7 +3,7 @@
 //! honoured at once, refusals, and the document's example replayed on the live server.
 //! (`modbus_python.rs` checks the same map with an independent client, pymodbus.)
 
-use crate::daemon_harness::{config, start_cell, until, RobotLink, PATIENCE, QUICK};
+use crate::harness::{config, start_cell, until, RobotLink, PATIENCE, QUICK};
 use scpcal::daemon::api::{Command, Status};
 use scpcal::daemon::config::{RawConfig, Settings};
 use scpcal::daemon::job::{JobCommand, JobState, ResultCode};

@@ -9,8 +9,8 @@
 //! Skipped, with the reason printed, when the module is absent, unless
 //! `SCPCAL_REQUIRE_PYMODBUS` is set (`.ci/run` installs it and sets that).
 
-use crate::daemon_harness::{config, start_cell, RobotLink};
-use crate::modbus::PlcDaemon;
+use crate::harness::{config, start_cell, RobotLink};
+use crate::plc::modbus::PlcDaemon;
 use scpcal::daemon::store::Store;
 use std::sync::Arc;
 use std::time::Duration;

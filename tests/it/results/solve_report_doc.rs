@@ -2,7 +2,7 @@
 //! --json` report has (objects: the same keys; arrays: the same element shape), so the
 //! document cannot fall behind the code.
 
-use super::dataset_doc::fenced_blocks;
+use crate::results::dataset_doc::fenced_blocks;
 use nalgebra::Vector2;
 use scpcal::cli::solve::{solve, SolveArgs};
 use scpcal::core::sim::{SimCell, SimConfig};

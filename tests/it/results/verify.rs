@@ -2,9 +2,7 @@
 //! an untouched sensor passes, and the same sensor knocked on the flange (the cell's
 //! `bump-sensor`) is caught with its estimated change; the reply keeps its old members.
 
-use crate::daemon_harness::{
-    config, drive, start_cell, start_named, Daemon, End, RobotLink, QUICK,
-};
+use crate::harness::{config, drive, start_cell, start_named, Daemon, End, RobotLink, QUICK};
 use scpcal::cli::ctl::print::format_reply;
 use scpcal::core::verify::{pose6, BaselineKind, DriftVerdict};
 use scpcal::daemon::api::{Command, Reply};

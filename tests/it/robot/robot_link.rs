@@ -262,10 +262,16 @@ async fn a_link_dropped_while_settling_reconnects_without_resending_the_move() {
     let mut client = tcp_client(server.addr());
     let target = target_near_home(&robot);
     client.move_to(&target).await.unwrap();
+    // Dropped once the settle loop has polled (a state, not a clock: on a loaded machine a
+    // fixed delay could fall after the settling's end).
+    let polled = robot.counters().requests;
     let dropper = {
         let robot = robot.clone();
         tokio::spawn(async move {
-            tokio::time::sleep(Duration::from_millis(60)).await;
+            crate::harness::until("the settle loop to poll", || {
+                robot.counters().requests > polled
+            })
+            .await;
             robot.drop_links();
         })
     };

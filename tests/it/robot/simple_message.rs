@@ -1,9 +1,9 @@
 //! The simple_message robot link end to end: a full campaign through the daemon against
 //! each vendor's mock server over real sockets, with the SCP checked against the ground
-//! truth exactly as over the line protocol (`daemon_e2e::full_campaign`).
+//! truth exactly as over the line protocol (`harness::full_campaign`).
 
-use super::daemon_e2e::full_campaign;
-use super::daemon_harness::*;
+use crate::harness::full_campaign;
+use crate::harness::*;
 use scpcal::mock::cell::RobotProtocol;
 
 async fn campaign_over(protocol: RobotProtocol) {
@@ -171,15 +171,8 @@ async fn fault_cell(protocol: RobotProtocol, fault: Fault) -> String {
         "{protocol:?} {fault:?}: {reason:?}"
     );
     let reason = reason.unwrap_or_default();
-    // Nothing moves while paused.
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    let paused_moves = cell.robot.counters().moves_received;
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    assert_eq!(
-        cell.robot.counters().moves_received,
-        paused_moves,
-        "{protocol:?} {fault:?}: a move arrived while paused"
-    );
+    // Nothing moves while paused: the wire is watched from the pause to the operator's resume.
+    let still = NoMotionWindow::open(&cell, format!("{protocol:?} {fault:?}: paused"));
     cell.robot.on_request(None);
     cell.robot.with_state(|s| {
         s.script = Default::default();
@@ -188,6 +181,13 @@ async fn fault_cell(protocol: RobotProtocol, fault: Fault) -> String {
         s.fault_code = 0;
         s.halt(tokio::time::Instant::now());
     });
+    // The daemon answers while paused (its engine has done all it does on its own), and
+    // still no MOVE.
+    assert_eq!(
+        status(&mut control).await.campaign.map(|c| c.phase),
+        Some(scpcal::daemon::api::Phase::Paused)
+    );
+    still.close(&cell);
     control.call(Command::Resume).await.expect("resume");
     assert_eq!(
         drive(&mut events, &mut control, &cell).await,
@@ -239,6 +239,6 @@ fn the_demo_runs_a_whole_campaign_over_simple_message() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{out:?}");
-    let (line, mm) = crate::daemon_harness::demo_position_error(&stdout);
+    let (line, mm) = crate::harness::demo_position_error(&stdout);
     assert!(mm < 1.0, "{line}");
 }

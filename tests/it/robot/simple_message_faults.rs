@@ -3,6 +3,7 @@
 //! vendor mocks: what the client reports, that STOP is sent, and that no move is ever sent
 //! twice on the client's own initiative.
 
+use crate::harness::{eventually, until};
 use scpcal::devices::robot::config::{Backoff, ClientSettings, RobotLinkConfig, Settle};
 use scpcal::devices::robot::message::ControllerMode;
 use scpcal::devices::robot::simple_message::{Profile, SimpleMessageClient, SimpleMessageLink};
@@ -234,7 +235,12 @@ async fn motoman_busy_is_the_only_resend_and_trajectory_mode_ends_after_the_move
     assert_eq!(r.robot.counters().moves_received, 1);
     // Not in AUTO: refused from STATUS before anything is sent.
     r.robot.with_state(|s| s.mode = ControllerMode::Manual);
-    tokio::time::sleep(Duration::from_millis(50)).await;
+    // Refused from the STATUS the client has: wait until it has the one that says MANUAL.
+    eventually("the client to see MANUAL", async || {
+        let state = r.client.state().await.ok()?;
+        (state.mode != ControllerMode::Auto).then_some(())
+    })
+    .await;
     let err = r.client.move_to(&target(0.0)).await.unwrap_err();
     assert!(
         matches!(err, RobotError::NotReady(NotReady::NotAuto)),
@@ -254,11 +260,15 @@ async fn fanuc_a_length_prefix_out_of_step_drops_the_link_and_the_move_is_not_re
     assert!(!r.client.is_connected());
     // Fanuc replies before it moves: the point arrived and runs; reading the state
     // reconnects, and the client never sends it again.
-    tokio::time::sleep(Duration::from_millis(200)).await;
     r.client.state().await.unwrap();
     assert_eq!(r.robot.counters().moves_received, 1);
-    let joints = r.client.read_joints().await.unwrap();
-    assert!((joints[0] - 10.0).abs() < 0.05, "{joints:?}");
+    // The point runs to its end: wait on the joints, not on a clock.
+    let joints = eventually("the point to run to its end", async || {
+        let joints = r.client.read_joints().await.ok()?;
+        ((joints[0] - 10.0).abs() < 0.05).then_some(joints)
+    })
+    .await;
+    assert_eq!(r.robot.counters().moves_received, 1, "{joints:?}");
 }
 
 /// Fanuc runs the faults the other profiles run above (e-stop during a move, a silent state
@@ -289,12 +299,10 @@ async fn staubli_a_link_dropped_after_the_point_is_an_unconfirmed_move() {
     assert!(matches!(err, RobotError::MoveUnconfirmed { .. }), "{err}");
     // The point was queued before the link went down: it runs (the mock's queue feeds the
     // mechanism every 2 ms; a loaded machine may take longer).
-    for _ in 0..5000 {
-        if r.robot.counters().moves_received > 0 {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(1)).await;
-    }
+    until("the queued point to arrive", || {
+        r.robot.counters().moves_received > 0
+    })
+    .await;
     r.client.state().await.unwrap();
     r.client.read_joints().await.unwrap();
     assert_eq!(r.robot.counters().moves_received, 1, "not sent again");

@@ -6,7 +6,7 @@
 
 use scpcal::core::five_point::{jig_pose_from_five_points, FivePointTolerances, Labelling};
 use scpcal::core::jig::{Crossing, Jig, StringId};
-use scpcal::core::pose::{Iso3, Pose6};
+use scpcal::core::pose::Iso3;
 use scpcal::core::profile::{extract_five_points, ExtractionSettings, Profile, ProfileStyle};
 use scpcal::devices::backoff::Backoff;
 use scpcal::devices::sensor::genicam::payload::PixelFormat;
@@ -25,15 +25,7 @@ fn jig() -> Jig {
 }
 
 fn t_sensor_jig() -> Iso3 {
-    Pose6 {
-        x: -40.0,
-        y: 0.0,
-        z: 200.0,
-        rx: 3.0,
-        ry: 12.0,
-        rz: -8.0,
-    }
-    .to_isometry()
+    scpcal::core::testkit::standard_view().to_isometry()
 }
 
 fn true_crossings() -> [Crossing; 5] {

@@ -3,5 +3,8 @@
 
 pub mod genicam_link;
 pub mod genicam_payload;
+pub mod sensor_codec;
 pub mod sensor_doc;
+pub mod sensor_extraction;
 pub mod sensor_link;
+pub mod sensor_protocol;

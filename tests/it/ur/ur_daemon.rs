@@ -5,14 +5,13 @@
 //!
 //! The fault outcomes are printed and written to `target/ur-fault-table.md`.
 
-use super::daemon_harness::*;
+use crate::harness::*;
 use scpcal::daemon::api::{Command, Phase};
 use scpcal::daemon::config::RawConfig;
 use scpcal::devices::robot::{LinkConfig, UrLinkConfig};
 use scpcal::mock::cell::MockCell;
 use scpcal::mock::ur::{MockUr, MockUrConfig, MockUrServer};
 use std::path::Path;
-use std::time::Duration;
 
 /// The mock cell's controller moves at 3000 deg/s at 100 %; the UR link states the same
 /// maximum, so the daemon's 10 % is 300 deg/s on both.
@@ -43,7 +42,7 @@ async fn a_full_campaign_over_the_ur_link_finds_the_true_sensor_pose() {
     let (cell, ur, server) = ur_cell().await;
     let dir = tempfile::tempdir().unwrap();
     let daemon = Daemon::start(ur_config(&cell, &server, dir.path())).await;
-    let id = super::daemon_e2e::full_campaign(&cell, &daemon).await;
+    let id = crate::harness::full_campaign(&cell, &daemon).await;
     let mut control = daemon.client().await;
     let result = control
         .call(Command::Result {
@@ -175,21 +174,21 @@ async fn run_fault(fault: UrFault) -> String {
                     fault.name()
                 );
             }
-            // Nothing moves while paused.
-            let moves = cell.robot.counters().moves_received;
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            assert_eq!(
-                cell.robot.counters().moves_received,
-                moves,
-                "{}",
-                fault.name()
-            );
+            // Nothing moves while paused, watched on the wire up to the operator's `resume`.
+            let still = NoMotionWindow::open(&cell, format!("{}: paused", fault.name()));
             assert!(
                 !cell.robot.with_state(|s| s.in_motion()),
                 "{}",
                 fault.name()
             );
             fault.off(&cell, &ur);
+            assert_eq!(
+                status(&mut control).await.campaign.map(|c| c.phase),
+                Some(Phase::Paused),
+                "{}",
+                fault.name()
+            );
+            still.close(&cell);
             control.call(Command::Resume).await.expect("resume");
             let resumed = drive(&mut events, &mut control, &cell).await;
             assert_eq!(resumed, End::Decision, "{}", fault.name());
@@ -294,7 +293,7 @@ fn the_demo_runs_a_whole_campaign_over_the_ur_link() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{out:?}");
-    let (line, mm) = crate::daemon_harness::demo_position_error(&stdout);
+    let (line, mm) = crate::harness::demo_position_error(&stdout);
     assert!(mm < 1.0, "{line}");
     write_figure("ur-demo.txt", &line);
 }

@@ -3,7 +3,7 @@
 //! random well-formed packages in both directions, random data packages for the link's
 //! recipe, and the URScript the client writes for any finite target.
 
-use super::decoders::checks;
+use crate::decoders::checks;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 use scpcal::devices::robot::ur::recipe::Value;

@@ -1,8 +1,8 @@
 //! The skeleton's contract, proven once for any wire: a scripted wire on paused tokio time
 //! plays what a sensor can do (answer late, answer twice, send a bad frame, drop the
 //! connection, refuse, stay silent) and the tests check what the link makes of it. The TCP and
-//! GenICam wires are tested against their own mocks in `tests/it/sensor_link.rs` and
-//! `tests/it/genicam_link.rs`.
+//! GenICam wires are tested against their own mocks in `tests/it/sensor/sensor_link.rs` and
+//! `tests/it/sensor/genicam_link.rs`.
 
 use super::*;
 use crate::core::profile::Profile;

@@ -1,5 +1,5 @@
 //! The bodies of the Gocator fuzz targets (`fuzz/fuzz_targets/gocator_*.rs`, `#[path]`-included)
-//! and of the proptests in `tests/it/gocator_decoders.rs`: one function per channel that
+//! and of the proptests in `tests/it/gocator/gocator_decoders.rs`: one function per channel that
 //! takes any bytes, feeds them to the decoders the way the link does (in chunks of a size the
 //! first byte picks), and panics if an invariant breaks.
 //!
