@@ -1,10 +1,12 @@
 //! `scpcal mock-cell`: a simulated cell on real sockets, with a control port
-//! (`protocol/mock-cell.md`) to move the jig, script faults and read the ground truth.
+//! (`protocol/mock-cell.md`) to move the jig, script faults and read the ground truth; with
+//! `--sensor-only --follow FILE`, the sensor alone, rendering at the joints of a robot it
+//! follows read-only (`mock::follow`).
 
 use super::{EXIT_CONFIG, EXIT_FAILURE};
 use crate::core::jig::StringId;
 use crate::daemon::config::{RawConfig, Settings};
-use crate::devices::robot::{LinkConfig, UrLinkConfig};
+use crate::devices::robot::{LinkConfig, RobotLinkConfig, UrLinkConfig};
 use crate::mock::cell::{MockCell, MockCellConfig, MockCellEndpoints, RobotProtocol};
 use std::io::Write;
 use std::path::PathBuf;
@@ -54,6 +56,36 @@ pub struct MockCellArgs {
         requires = "write_config"
     )]
     pub state_dir: PathBuf,
+    /// Serve the sensor only, no robot: the jig is rendered at the joints of the robot
+    /// `--follow` names, a real controller or a vendor's offline simulator that the daemon
+    /// drives (protocol/mock-cell.md, "Sensor only").
+    #[arg(long, requires = "follow", conflicts_with_all = ["pty", "robot_protocol"])]
+    pub sensor_only: bool,
+    /// With `--sensor-only`: the robot to follow, read through the daemon's own robot wire and
+    /// never moved: a TOML file, the daemon's configuration (its `[links.robot]`) or that
+    /// section alone (`link = { kind = ... }` and its keys).
+    #[arg(long, value_name = "FILE", requires = "sensor_only")]
+    pub follow: Option<PathBuf>,
+}
+
+/// The robot link a `--follow` file names: the daemon's `[links.robot]`, or the file itself
+/// as that section.
+pub fn follow_link(text: &str) -> Result<RobotLinkConfig, String> {
+    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let section = match table.get("links").and_then(|l| l.get("robot")) {
+        Some(robot) => robot.clone(),
+        None if table.contains_key("link") => toml::Value::Table(table),
+        None => {
+            return Err(
+                "names no robot link: give the daemon's configuration (with [links.robot]) or a file with its `link = { kind = ... }`".into(),
+            )
+        }
+    };
+    let link: RobotLinkConfig = section
+        .try_into()
+        .map_err(|e| format!("[links.robot]: {e}"))?;
+    link.validate().map_err(|e| format!("[links.robot] {e}"))?;
+    Ok(link)
 }
 
 /// Which sensor protocol the cell serves besides protocol/sensor.md.
@@ -96,6 +128,21 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
         }
         None => MockCellConfig::default(),
     };
+    let followed = match &args.follow {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| MockCellCliError::Config {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+            Some(
+                follow_link(&text).map_err(|message| MockCellCliError::Config {
+                    path: path.clone(),
+                    message,
+                })?,
+            )
+        }
+        None => None,
+    };
     config.serve_pty |= args.pty;
     if let Some(protocol) = args.robot_protocol {
         config.robot_protocol = protocol;
@@ -110,18 +157,23 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
             robot: args.robot.clone(),
             sensor: args.sensor.clone(),
         };
-        let cell = MockCell::start_at(&config, &endpoints)
-            .await
-            .map_err(|e| start(&e))?;
+        let cell = match &followed {
+            Some(link) => MockCell::start_following(&config, &args.sensor, link).await,
+            None => MockCell::start_at(&config, &endpoints).await,
+        }
+        .map_err(|e| start(&e))?;
         let control = tokio::net::TcpListener::bind(&args.control)
             .await
             .map_err(|e| start(&e))?;
         let mut endpoints = serde_json::json!({
-            "robot": cell.robot_addr().to_string(),
+            "robot": cell.served_robot_addr().map(|a| a.to_string()),
             "robot_pty": cell.robot_pty_path(),
             "sensor": cell.sensor_addr().to_string(),
             "control": control.local_addr().map_err(|e| start(&e))?.to_string(),
         });
+        if let Some(link) = &followed {
+            endpoints["follow"] = describe_link(link).into();
+        }
         if let Some((motion, state)) = cell.robot_simple_message_addrs() {
             endpoints["robot_motion"] = motion.to_string().into();
             endpoints["robot_state"] = state.to_string().into();
@@ -167,6 +219,7 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
                 ur_ports,
                 &args.state_dir,
                 sensor_link.as_ref(),
+                followed.as_ref(),
             )
             .map_err(|message| MockCellCliError::WriteConfig {
                 path: path.clone(),
@@ -198,15 +251,31 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
 /// The documented example configuration, the base of the one `--write-config` writes.
 const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
 
+/// What a `--follow` link reaches, for the start line (`"follow"`).
+fn describe_link(link: &RobotLinkConfig) -> String {
+    match &link.link {
+        LinkConfig::Tcp { address } => format!("tcp {address}"),
+        LinkConfig::Serial { port, .. } => format!("serial {port}"),
+        LinkConfig::SimpleMessage(sm) => {
+            format!("simple-message {} {}", sm.profile.name(), sm.host)
+        }
+        LinkConfig::Ur(ur) => format!("ur {}", ur.host),
+        LinkConfig::KukaEki(k) => format!("kuka-eki {}", k.address()),
+        LinkConfig::KukaKvp(k) => format!("kuka-kvp {}", k.address()),
+    }
+}
+
 /// The daemon configuration for this cell: the example configuration with the robot and
-/// sensor links at the cell's endpoints, the cell's world as `[sim]` and `state_dir` (made
-/// absolute). Checked as `serve` checks it before it is returned.
+/// sensor links at the cell's endpoints (in a sensor-only cell: the robot link it follows),
+/// the cell's world as `[sim]` and `state_dir` (made absolute). Checked as `serve` checks it
+/// before it is returned.
 pub fn serve_config(
     cell: &MockCell,
     config: &MockCellConfig,
     ur_ports: Option<(u16, u16)>,
     state_dir: &std::path::Path,
     gocator_link: Option<&crate::devices::sensor::SensorLinkConfig>,
+    followed: Option<&RobotLinkConfig>,
 ) -> Result<String, String> {
     let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(|e| e.to_string())?;
     raw.links.robot.link = match (cell.simple_message_link(), ur_ports) {
@@ -223,6 +292,9 @@ pub fn serve_config(
             address: cell.robot_addr().to_string(),
         },
     };
+    if let Some(link) = followed {
+        raw.links.robot = link.clone();
+    }
     raw.links.sensor.address = cell.sensor_addr().to_string();
     if let Some(link) = gocator_link {
         raw.links.sensor.kind = link.kind;
@@ -295,6 +367,16 @@ pub fn control_command(line: &str, cell: &MockCell) -> String {
         _ => None,
     };
     let placement = |p: usize| format!("placement {p} {}", cell.world.truth.placements[p].name);
+    let robot_command = matches!(
+        words.first().copied(),
+        Some("estop" | "servo" | "fault" | "robot-silent" | "never-settle")
+    );
+    if robot_command && cell.follower().is_some() {
+        return format!(
+            "err `{}`: this cell serves the sensor only; the robot it follows is not simulated here",
+            words[0]
+        );
+    }
     match words.as_slice() {
         [] => "err empty command".into(),
         ["truth"] => match serde_json::to_string(&cell.truth()) {

@@ -2,15 +2,20 @@
 //! moves in it, and a mock sensor whose profiles are what the TRUE sensor sees at the robot's
 //! current TRUE pose. Calibrating against it must recover the world's ground truth.
 //!
+//! A sensor-only cell ([`MockCell::start_following`]) serves no robot: it follows one it does
+//! not drive, read-only (`mock::follow`), and its sensor renders at that arm's joints.
+//!
 //! The robot's joint readings are exact here (the mock controller reports where it really
 //! is, settling error included); the sensor's noise comes from its profile renderer.
 
+use super::follow::FollowedArm;
 use super::mount::SensorMount;
 use super::robot::{MockPtyServer, MockRobot, MockRobotConfig, MockTcpServer};
 use super::sensor::{CrossingSource, MockSensor, MockSensorConfig, MockSensorError};
 use super::simple_message::{MockSimpleMessageConfig, MockSimpleMessageServer};
 use crate::core::sim::{SimCell, SimConfig, SimError, TruthFile};
 use crate::devices::robot::simple_message::{Profile, SimpleMessageLink};
+use crate::devices::robot::RobotLinkConfig;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -128,7 +133,8 @@ pub struct MockCell {
     pub world: Arc<SimCell>,
     pub robot: MockRobot,
     pub sensor: MockSensor,
-    robot_tcp: MockTcpServer,
+    /// `None` in a sensor-only cell ([`MockCell::start_following`]), which serves no robot.
+    robot_tcp: Option<MockTcpServer>,
     robot_pty: Option<MockPtyServer>,
     robot_simple_message: Option<MockSimpleMessageServer>,
     /// What the simple_message server was built with (for the client's link config).
@@ -136,6 +142,8 @@ pub struct MockCell {
     placement: Arc<AtomicUsize>,
     /// The true sensor mounting's offset and creep (`bump-sensor`, `creep-sensor`).
     pub mount: Arc<SensorMount>,
+    /// A sensor-only cell: the robot followed read-only, mirrored onto [`MockCell::robot`].
+    follower: Option<FollowedArm>,
     /// Set by [`MockCell::start_on_own_thread`]; last, so that the endpoints stop before
     /// their runtime does.
     own_thread: Option<OwnThread>,
@@ -169,33 +177,7 @@ impl MockCell {
         config: &MockCellConfig,
         endpoints: &MockCellEndpoints,
     ) -> Result<MockCell, MockCellError> {
-        if !(config.max_joint_speed_deg_s.is_finite() && config.max_joint_speed_deg_s > 0.0) {
-            return Err(MockCellError::Config(
-                "max_joint_speed_deg_s must be positive".into(),
-            ));
-        }
-        if !(config.settle_error_deg.is_finite() && config.settle_error_deg >= 0.0) {
-            return Err(MockCellError::Config(
-                "settle_error_deg must be zero or positive".into(),
-            ));
-        }
-        let world = Arc::new(SimCell::new(&config.sim)?);
-        let first = &world.truth.placements[0];
-        let n = world.robot_nominal.joint_count();
-        let robot = MockRobot::new(MockRobotConfig {
-            controller_name: "scpcal-sim".into(),
-            initial_joints_deg: first
-                .taught_joints_rad
-                .iter()
-                .map(|q| q.to_degrees())
-                .collect(),
-            joint_min_deg: vec![-360.0; n],
-            joint_max_deg: vec![360.0; n],
-            max_joint_speed_deg_s: config.max_joint_speed_deg_s,
-            settle_error_deg: config.settle_error_deg,
-            seed: config.sim.seed,
-            ..MockRobotConfig::default()
-        });
+        let (world, robot) = world_and_arm(config)?;
         let placement = Arc::new(AtomicUsize::new(0));
         let mount = Arc::new(SensorMount::default());
         let source = crossings_seen(&world, &robot, &placement, &mount);
@@ -238,14 +220,58 @@ impl MockCell {
             world,
             robot,
             sensor,
-            robot_tcp,
+            robot_tcp: Some(robot_tcp),
             robot_pty,
             robot_simple_message,
             simple_message_setup,
             placement,
             mount,
+            follower: None,
             own_thread: None,
         })
+    }
+
+    /// A sensor-only cell (`scpcal mock-cell --sensor-only --follow`): the world and its
+    /// sensor (at `sensor_address`), no robot served; the arm the sensor sees is the robot
+    /// `follow` names, read-only through the daemon's own wire (`mock::follow`), and each
+    /// trigger renders at a reading taken after it arrived. [`MockCell::robot`] is the shadow
+    /// arm those readings are mirrored onto.
+    pub async fn start_following(
+        config: &MockCellConfig,
+        sensor_address: &str,
+        follow: &RobotLinkConfig,
+    ) -> Result<MockCell, MockCellError> {
+        let (world, robot) = world_and_arm(config)?;
+        let follower = FollowedArm::start(follow, world.robot_nominal.joint_count(), robot.clone())
+            .map_err(|e| MockCellError::Config(format!("the robot to follow: {e}")))?;
+        let placement = Arc::new(AtomicUsize::new(0));
+        let mount = Arc::new(SensorMount::default());
+        let source = crossings_seen(&world, &robot, &placement, &mount);
+        let sensor = MockSensor::spawn_gated_on(
+            source,
+            Some(follower.gate()),
+            config.sensor.clone(),
+            sensor_address,
+        )
+        .await?;
+        Ok(MockCell {
+            world,
+            robot,
+            sensor,
+            robot_tcp: None,
+            robot_pty: None,
+            robot_simple_message: None,
+            simple_message_setup: None,
+            placement,
+            mount,
+            follower: Some(follower),
+            own_thread: None,
+        })
+    }
+
+    /// The robot followed, in a sensor-only cell.
+    pub fn follower(&self) -> Option<&FollowedArm> {
+        self.follower.as_ref()
     }
 
     /// [`MockCell::start`] on a thread of its own, with its own runtime: the endpoints then
@@ -287,8 +313,16 @@ impl MockCell {
         }
     }
 
+    /// The line-protocol robot endpoint. A sensor-only cell serves none: `0.0.0.0:0` there
+    /// (see [`MockCell::served_robot_addr`]).
     pub fn robot_addr(&self) -> SocketAddr {
-        self.robot_tcp.addr()
+        self.served_robot_addr()
+            .unwrap_or_else(|| SocketAddr::from(([0, 0, 0, 0], 0)))
+    }
+
+    /// The line-protocol robot endpoint, `None` in a sensor-only cell.
+    pub fn served_robot_addr(&self) -> Option<SocketAddr> {
+        self.robot_tcp.as_ref().map(|t| t.addr())
     }
 
     /// The simple_message (motion, state) sockets, when a simple_message profile is served.
@@ -367,6 +401,38 @@ impl MockCell {
         );
         truth
     }
+}
+
+/// The world and the arm that moves in it, checked.
+fn world_and_arm(config: &MockCellConfig) -> Result<(Arc<SimCell>, MockRobot), MockCellError> {
+    if !(config.max_joint_speed_deg_s.is_finite() && config.max_joint_speed_deg_s > 0.0) {
+        return Err(MockCellError::Config(
+            "max_joint_speed_deg_s must be positive".into(),
+        ));
+    }
+    if !(config.settle_error_deg.is_finite() && config.settle_error_deg >= 0.0) {
+        return Err(MockCellError::Config(
+            "settle_error_deg must be zero or positive".into(),
+        ));
+    }
+    let world = Arc::new(SimCell::new(&config.sim)?);
+    let first = &world.truth.placements[0];
+    let n = world.robot_nominal.joint_count();
+    let robot = MockRobot::new(MockRobotConfig {
+        controller_name: "scpcal-sim".into(),
+        initial_joints_deg: first
+            .taught_joints_rad
+            .iter()
+            .map(|q| q.to_degrees())
+            .collect(),
+        joint_min_deg: vec![-360.0; n],
+        joint_max_deg: vec![360.0; n],
+        max_joint_speed_deg_s: config.max_joint_speed_deg_s,
+        settle_error_deg: config.settle_error_deg,
+        seed: config.sim.seed,
+        ..MockRobotConfig::default()
+    });
+    Ok((world, robot))
 }
 
 /// What the true sensor, as mounted now, sees at the robot's current true pose.

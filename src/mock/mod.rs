@@ -2,6 +2,7 @@
 //! scriptable faults. Tests and the demo cell talk to them over real sockets or a
 //! pseudo-terminal; nothing in the product calls into a mock directly.
 pub mod cell;
+pub mod follow;
 pub mod genicam;
 pub mod gocator;
 pub mod kuka;

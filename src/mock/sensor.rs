@@ -30,6 +30,12 @@ use tokio_util::codec::{Encoder, FramedRead};
 /// What the sensor sees now: the five crossings, or `None` when not all five are in view.
 pub type CrossingSource = Arc<dyn Fn() -> Option<[Crossing; 5]> + Send + Sync>;
 
+/// Awaited when a trigger arrives, before the profile is rendered: a sensor that follows a
+/// robot it does not drive waits here for a joint reading taken after the trigger
+/// (`mock::follow`), so it renders where the arm is, not where it was. Bounded by the gate.
+pub type RenderGate =
+    Arc<dyn Fn() -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>> + Send + Sync>;
+
 /// How the mock sensor behaves when nothing is scripted.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -109,6 +115,7 @@ struct Acquisition {
 
 struct Shared {
     source: CrossingSource,
+    gate: Option<RenderGate>,
     config: MockSensorConfig,
     start: Instant,
     faults: Mutex<Faults>,
@@ -162,6 +169,16 @@ impl MockSensor {
         config: MockSensorConfig,
         address: &str,
     ) -> Result<Self, MockSensorError> {
+        Self::spawn_gated_on(source, None, config, address).await
+    }
+
+    /// [`MockSensor::spawn_on`], awaiting `gate` on every trigger before rendering.
+    pub async fn spawn_gated_on(
+        source: CrossingSource,
+        gate: Option<RenderGate>,
+        config: MockSensorConfig,
+        address: &str,
+    ) -> Result<Self, MockSensorError> {
         config.style.validate()?;
         if !(1..=MAX_UNIT_NM).contains(&config.unit_nm) {
             return Err(MockSensorError::BadUnit(config.unit_nm));
@@ -177,6 +194,7 @@ impl MockSensor {
         let (drop_links, _) = watch::channel(0);
         let shared = Arc::new(Shared {
             source,
+            gate,
             start: Instant::now(),
             faults: Mutex::new(Faults::default()),
             acquisition: Mutex::new(Acquisition {
@@ -332,7 +350,12 @@ async fn serve(stream: TcpStream, shared: Arc<Shared>, mut drop_rx: watch::Recei
             },
         };
         let outgoing = match message {
-            Message::Trigger { trigger_id, reply } => shared.answer_trigger(trigger_id, reply),
+            Message::Trigger { trigger_id, reply } => {
+                if let Some(gate) = &shared.gate {
+                    gate().await;
+                }
+                shared.answer_trigger(trigger_id, reply)
+            }
             Message::Ping { nonce } => shared.answer_ping(nonce),
             _ => Outgoing::Nothing,
         };

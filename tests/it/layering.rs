@@ -23,22 +23,6 @@ use syn::visit::Visit;
 /// failed. Drop an entry when its cycle is gone (the test fails on an entry that no longer
 /// matches a cycle, so the list cannot go stale).
 const ALLOWED_CYCLES: &[(&str, &[&str])] = &[
-    // Found on the merged tree of stop 20, not yet broken. `devices/robot/config.rs` names every
-    // protocol's link (`LinkConfig`) while the protocols take `ClientSettings`, `ConfigError`
-    // and `invalid` from it: move those three down (into `seam.rs`), leaving `config.rs` the one
-    // file above the protocols.
-    (
-        "devices::robot",
-        &[
-            "config",
-            "guard",
-            "kuka",
-            "line",
-            "seam",
-            "simple_message",
-            "ur",
-        ],
-    ),
     // `cli::demo` calls `demo_modbus` and `demo_verify`, which take `DemoError`, `err` and
     // `Finished` back from it: move those into a `demo/` folder's own file.
     ("cli", &["demo", "demo_modbus", "demo_verify"]),

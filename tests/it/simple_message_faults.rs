@@ -418,3 +418,28 @@ fn check_config_explains_what_the_controller_must_run_and_refuses_an_unenforceab
         .to_string()
         .contains("max_joint_speed_deg_s"));
 }
+
+/// The four fault rows above (e-stop during a move, a silent state socket while settling, a
+/// motion that never settles, garbage before the STOP's reply) on every profile: the named
+/// tests above run some of them per profile and Fanuc all four; these are the rest, so each
+/// of the four servers meets all four.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_profile_meets_every_fault_row() {
+    for profile in [Profile::Abb, Profile::Motoman, Profile::Staubli] {
+        if profile != Profile::Staubli {
+            estop_during_a_move_is_stopped_reported_and_refuses_the_next(profile).await;
+            garbage_before_the_stop_reply_is_resynchronised(profile).await;
+        }
+        if profile != Profile::Abb {
+            let r = silence_while_settling_is_a_lost_link(profile).await;
+            assert_eq!(
+                r.robot.counters().moves_received,
+                1,
+                "{profile:?}: not sent again"
+            );
+        }
+        if profile != Profile::Motoman {
+            never_settling_hits_the_deadline_and_is_stopped(profile).await;
+        }
+    }
+}

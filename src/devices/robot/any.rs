@@ -4,17 +4,20 @@
 //! [`RobotWire`] returns `impl Future`, so it is not object-safe; the daemon holds one concrete
 //! type and this enum dispatches to the protocol's wire. Each protocol adds one variant here,
 //! one arm in [`AnyWire::from_config`], and nothing else in the layers above.
+//!
+//! The per-protocol clients' `from_config` constructors live here too, above the protocols:
+//! `config.rs` names every protocol's link, so a protocol that read it would import upwards.
 
-use super::config::{ClientSettings, LinkConfig, RobotLinkConfig};
+use super::config::{ClientSettings, ConfigError, LinkConfig, RobotLinkConfig};
 use super::guard::{
     Capabilities, Guarded, MoveError, Reading, RobotWire, WireCounters, WireTimeouts,
 };
 use super::kuka::{KukaEkiWire, KukaKvpWire};
-use super::line::transport::LinkConnector;
-use super::line::LineWire;
+use super::line::transport::{LinkConnector, SerialConnector, TcpConnector};
+use super::line::{LineWire, RobotClient};
 use super::seam::SetupError;
-use super::simple_message::SimpleMessageWire;
-use super::ur::UrWire;
+use super::simple_message::{SimpleMessageClient, SimpleMessageWire};
+use super::ur::{UrClient, UrWire};
 use super::{Identity, MotionLimits, MoveTarget, RobotError};
 use tokio::time::Instant;
 
@@ -154,5 +157,88 @@ impl RobotWire for AnyWire {
 
     fn counters(&self) -> WireCounters {
         dispatch!(self, w => w.counters())
+    }
+}
+
+impl RobotClient<LinkConnector> {
+    /// A client for the TCP or serial endpoint a config names; does not connect yet.
+    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
+        let settings = config.validate()?;
+        RobotClient::new(LinkConnector::try_from(&config.link)?, settings, limits)
+    }
+}
+
+impl SimpleMessageClient {
+    /// The client for a `kind = "simple-message"` link; does not connect yet.
+    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
+        let LinkConfig::SimpleMessage(link) = &config.link else {
+            return Err(ConfigError::Invalid {
+                field: "link.kind",
+                reason: "this client speaks simple-message only".into(),
+            }
+            .into());
+        };
+        let settings = config.validate()?;
+        SimpleMessageClient::new(link, settings, limits)
+    }
+}
+
+impl UrClient {
+    /// The client for a `kind = "ur"` link; other kinds are refused. Does not connect yet.
+    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
+        let settings = config.validate()?;
+        let LinkConfig::Ur(ur) = &config.link else {
+            return Err(SetupError::Config(ConfigError::Invalid {
+                field: "link.kind",
+                reason: "the UR client needs kind = \"ur\"".into(),
+            }));
+        };
+        UrClient::new(ur.clone(), settings, limits)
+    }
+}
+
+impl TryFrom<&LinkConfig> for LinkConnector {
+    type Error = ConfigError;
+
+    /// The line protocol's transports; another protocol's link kind is refused by name.
+    fn try_from(config: &LinkConfig) -> Result<Self, ConfigError> {
+        Ok(match config {
+            LinkConfig::Tcp { address } => LinkConnector::Tcp(TcpConnector {
+                address: address.clone(),
+            }),
+            LinkConfig::Serial {
+                port,
+                baud,
+                data_bits,
+                parity,
+                stop_bits,
+                flow_control,
+            } => LinkConnector::Serial(SerialConnector {
+                port: port.clone(),
+                baud: *baud,
+                data_bits: *data_bits,
+                parity: *parity,
+                stop_bits: *stop_bits,
+                flow_control: *flow_control,
+            }),
+            LinkConfig::SimpleMessage(_) => return Err(ConfigError::Invalid {
+                field: "link.kind",
+                reason:
+                    "\"simple-message\" is not a transport of the line protocol (protocol/robot.md)"
+                        .into(),
+            }),
+            LinkConfig::Ur(_) => {
+                return Err(ConfigError::Invalid {
+                    field: "link.kind",
+                    reason: "\"ur\" is not a line-protocol link (tcp or serial)".into(),
+                })
+            }
+            LinkConfig::KukaEki(_) | LinkConfig::KukaKvp(_) => {
+                return Err(ConfigError::Invalid {
+                    field: "link.kind",
+                    reason: "a KUKA link is not a line-protocol link (tcp or serial)".into(),
+                })
+            }
+        })
     }
 }

@@ -16,11 +16,11 @@
 //! ```
 
 pub use super::line::config::{DataBits, FlowControl, Parity, StopBits};
+pub(crate) use super::settings::{invalid, millis};
+pub use super::settings::{ClientSettings, ConfigError, Settle};
 pub use super::ur::UrLinkConfig;
 pub use crate::devices::backoff::{Backoff, BackoffConfig, BackoffError};
 use serde::{Deserialize, Serialize};
-use std::time::Duration;
-use thiserror::Error;
 
 /// The robot link section of a config file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,58 +120,6 @@ mod defaults {
     }
 }
 
-/// Why a config could not be built.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
-pub enum ConfigError {
-    #[error("{field}: {reason}")]
-    Invalid { field: &'static str, reason: String },
-}
-
-pub(crate) fn invalid(field: &'static str, reason: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid {
-        field,
-        reason: reason.into(),
-    }
-}
-
-/// Longest delay any timing field may ask for; beyond this it is a typo.
-const MAX_DURATION_MS: u64 = 3_600_000;
-
-impl From<BackoffError> for ConfigError {
-    fn from(e: BackoffError) -> Self {
-        let field = match e.field {
-            "initial_ms" => "backoff.initial_ms",
-            "max_ms" => "backoff.max_ms",
-            "factor" => "backoff.factor",
-            "max_attempts" => "backoff.max_attempts",
-            _ => "backoff",
-        };
-        ConfigError::Invalid {
-            field,
-            reason: e.reason,
-        }
-    }
-}
-
-/// Validated timing and completion settings for a client (everything but the endpoint).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ClientSettings {
-    pub request_timeout: Duration,
-    pub connect_timeout: Duration,
-    pub read_retries: u32,
-    pub backoff: Backoff,
-    pub settle: Settle,
-}
-
-/// Validated [`SettleConfig`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct Settle {
-    pub tolerance_deg: f64,
-    pub consecutive_reads: u32,
-    pub poll_interval: Duration,
-    pub deadline: Duration,
-}
-
 impl Default for ClientSettings {
     fn default() -> Self {
         RobotLinkConfig {
@@ -186,17 +134,6 @@ impl Default for ClientSettings {
         }
         .timing()
         .unwrap_or_else(|e| unreachable!("defaults are valid: {e}"))
-    }
-}
-
-pub(crate) fn millis(field: &'static str, ms: u64) -> Result<Duration, ConfigError> {
-    if (1..=MAX_DURATION_MS).contains(&ms) {
-        Ok(Duration::from_millis(ms))
-    } else {
-        Err(invalid(
-            field,
-            format!("{ms} ms is outside 1..={MAX_DURATION_MS}"),
-        ))
     }
 }
 
@@ -262,6 +199,7 @@ impl RobotLinkConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn module_doc_example_parses() {

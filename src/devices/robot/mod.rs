@@ -13,6 +13,8 @@
 //!   (`guard/motion.rs`), the settle loop (`guard/settle.rs`), the STOP policy
 //!   (`guard/stop.rs`), connecting and repeating (`guard/link.rs`).
 //! - [`seam`]: the types every protocol shares: [`SettleReport`], [`SetupError`].
+//! - [`settings`]: the validated settings every link shares ([`ClientSettings`], its
+//!   [`settings::Settle`]) and [`settings::ConfigError`], below the protocols and `config`.
 //! - [`error`]: the error type, [`error::RobotError`], and what forbids a move.
 //! - [`limits`]: [`limits::MotionLimits`] and [`limits::MoveTarget`].
 //! - [`config`]: [`config::RobotLinkConfig`] (serde): the link kinds, timeouts, retries,
@@ -36,6 +38,7 @@ pub mod kuka;
 pub mod limits;
 pub mod line;
 pub mod seam;
+pub mod settings;
 pub mod simple_message;
 pub mod ur;
 

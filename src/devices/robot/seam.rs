@@ -2,8 +2,8 @@
 //! statistics ([`LinkStats`], one meaning for every protocol), how a settle went
 //! ([`SettleReport`]) and why a link could not be built from a config ([`SetupError`]).
 
-use super::config::ConfigError;
 use super::limits::LimitError;
+use super::settings::ConfigError;
 use std::time::Duration;
 use thiserror::Error;
 

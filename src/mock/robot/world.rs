@@ -250,6 +250,13 @@ impl MockRobotState {
         }
     }
 
+    /// The arm stands at `joints_deg` now, whatever it did before: a shadow arm mirroring a
+    /// robot this process does not drive (`mock::follow`) takes each reading this way.
+    pub fn place_at(&mut self, joints_deg: &[f64]) {
+        self.motion = None;
+        self.resting_deg = joints_deg.to_vec();
+    }
+
     /// Makes the robot start hunting where it is now and stay "in motion" until stopped (a
     /// servo loop that lost its tuning after the move had arrived).
     pub fn start_hunting(&mut self, now: Instant) {

@@ -28,11 +28,11 @@ pub mod wire;
 pub use stop::{StopReport, STOP_RETRY_WINDOW};
 pub use wire::{Capabilities, MoveError, Reading, RobotWire, WireCounters, WireTimeouts};
 
-use super::config::ClientSettings;
 use super::error::{NotReady, RobotError};
 use super::limits::{LimitError, MotionLimits, MoveTarget};
 use super::message::{ControllerState, Identity};
 use super::seam::{SettleReport, SetupError};
+use super::settings::ClientSettings;
 
 /// What a link went through, with one meaning whatever the protocol; the counters only grow.
 ///

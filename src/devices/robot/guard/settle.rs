@@ -20,9 +20,9 @@
 use super::link::link_failed;
 use super::wire::RobotWire;
 use super::Guarded;
-use crate::devices::robot::config::Settle;
 use crate::devices::robot::error::RobotError;
 use crate::devices::robot::seam::SettleReport;
+use crate::devices::robot::settings::Settle;
 use tokio::time::{sleep_until, Instant};
 
 /// The bookkeeping of one wait: deadline, the run of readings at the target, the figures.

@@ -42,11 +42,11 @@
 //! answer), whether the controller stops the arm when the link drops (MotoROS, Stäubli), and
 //! whether the state is polled or streamed.
 
-use crate::devices::robot::config::ClientSettings;
 use crate::devices::robot::error::{NotReady, RobotError};
 use crate::devices::robot::limits::{MotionLimits, MoveTarget};
 use crate::devices::robot::message::{ControllerState, Identity};
 use crate::devices::robot::seam::SetupError;
+use crate::devices::robot::settings::ClientSettings;
 use std::future::Future;
 use std::time::Duration;
 use tokio::time::Instant;

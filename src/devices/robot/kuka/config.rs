@@ -1,7 +1,7 @@
 //! `link = { kind = "kuka-eki", host = "...", port = 54600 }` and
 //! `link = { kind = "kuka-kvp", host = "...", port = 7000 }`: where the controller is.
 
-use crate::devices::robot::config::ConfigError;
+use crate::devices::robot::settings::ConfigError;
 use serde::{Deserialize, Serialize};
 
 fn eki_port() -> u16 {

@@ -18,12 +18,12 @@ use super::krl_value::{axes_of, axis_aggregate, format_real, KrlValue, KrlValueE
 use super::kvp::{KvpAnswer, KvpClientCodec, KvpOp, KvpRequest};
 use super::state::{CommandResult, KukaMode, KukaState, KUKA_AXES};
 use super::vars;
-use crate::devices::robot::config::ClientSettings;
 use crate::devices::robot::error::RobotError;
 use crate::devices::robot::guard::{Capabilities, MoveError, Reading, RobotWire, WireCounters};
 use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
 use crate::devices::robot::message::{as_sent, Identity, JOINT_DECIMALS};
 use crate::devices::robot::seam::SetupError;
+use crate::devices::robot::settings::ClientSettings;
 use futures::{SinkExt, StreamExt};
 use std::time::Duration;
 use tokio::net::TcpStream;

@@ -19,22 +19,14 @@ pub mod wire;
 
 pub use wire::LineWire;
 
-use crate::devices::robot::config::{ClientSettings, RobotLinkConfig};
 use crate::devices::robot::guard::{Guarded, WireTimeouts};
 use crate::devices::robot::limits::MotionLimits;
 use crate::devices::robot::seam::SetupError;
-use transport::{Connector, LinkConnector};
+use crate::devices::robot::settings::ClientSettings;
+use transport::Connector;
 
 /// The line protocol behind the guard.
 pub type RobotClient<C> = Guarded<LineWire<C>>;
-
-impl RobotClient<LinkConnector> {
-    /// A client for the TCP or serial endpoint a config names; does not connect yet.
-    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
-        let settings = config.validate()?;
-        RobotClient::new(LinkConnector::try_from(&config.link)?, settings, limits)
-    }
-}
 
 impl<C: Connector> RobotClient<C> {
     /// Does not connect yet: the first request does.

@@ -5,7 +5,6 @@
 //! on its own after a disconnect.
 
 use super::config::{DataBits, FlowControl, Parity, StopBits};
-use crate::devices::robot::config::{ConfigError, LinkConfig};
 use std::future::Future;
 use std::io;
 use std::pin::Pin;
@@ -112,57 +111,12 @@ impl Connector for SerialConnector {
     }
 }
 
-/// The connector a [`LinkConfig`] describes.
+/// The connector a `kind = "tcp"` or `"serial"` link describes (built from the config in
+/// `robot/any.rs`).
 #[derive(Debug, Clone)]
 pub enum LinkConnector {
     Tcp(TcpConnector),
     Serial(SerialConnector),
-}
-
-impl TryFrom<&LinkConfig> for LinkConnector {
-    type Error = ConfigError;
-
-    /// The line protocol's transports; another protocol's link kind is refused by name.
-    fn try_from(config: &LinkConfig) -> Result<Self, ConfigError> {
-        Ok(match config {
-            LinkConfig::Tcp { address } => LinkConnector::Tcp(TcpConnector {
-                address: address.clone(),
-            }),
-            LinkConfig::Serial {
-                port,
-                baud,
-                data_bits,
-                parity,
-                stop_bits,
-                flow_control,
-            } => LinkConnector::Serial(SerialConnector {
-                port: port.clone(),
-                baud: *baud,
-                data_bits: *data_bits,
-                parity: *parity,
-                stop_bits: *stop_bits,
-                flow_control: *flow_control,
-            }),
-            LinkConfig::SimpleMessage(_) => return Err(ConfigError::Invalid {
-                field: "link.kind",
-                reason:
-                    "\"simple-message\" is not a transport of the line protocol (protocol/robot.md)"
-                        .into(),
-            }),
-            LinkConfig::Ur(_) => {
-                return Err(ConfigError::Invalid {
-                    field: "link.kind",
-                    reason: "\"ur\" is not a line-protocol link (tcp or serial)".into(),
-                })
-            }
-            LinkConfig::KukaEki(_) | LinkConfig::KukaKvp(_) => {
-                return Err(ConfigError::Invalid {
-                    field: "link.kind",
-                    reason: "a KUKA link is not a line-protocol link (tcp or serial)".into(),
-                })
-            }
-        })
-    }
 }
 
 /// Either stream a [`LinkConnector`] opens.

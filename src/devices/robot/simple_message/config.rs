@@ -8,7 +8,7 @@
 
 use super::frame::{ByteOrder, RealBytes, WireFormat};
 use super::profile::Profile;
-use crate::devices::robot::config::ConfigError;
+use crate::devices::robot::settings::ConfigError;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 

@@ -32,7 +32,6 @@ use super::frame::{FrameCodec, MAX_JOINTS};
 use super::message::{RobotMode, Status, TriState};
 use super::profile::Profile;
 use super::state::StateLink;
-use crate::devices::robot::config::{ClientSettings, ConfigError, LinkConfig, RobotLinkConfig};
 use crate::devices::robot::error::{Fault, NotReady, RobotError};
 use crate::devices::robot::guard::{
     Capabilities, Guarded, MoveError, Reading, RobotWire, WireCounters, WireTimeouts,
@@ -40,6 +39,7 @@ use crate::devices::robot::guard::{
 use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
 use crate::devices::robot::message::{ControllerMode, ControllerState, Identity, PROTOCOL_VERSION};
 use crate::devices::robot::seam::SetupError;
+use crate::devices::robot::settings::{ClientSettings, ConfigError};
 use tokio::net::TcpStream;
 use tokio::time::{timeout, Instant};
 use tokio_util::codec::Framed;
@@ -48,19 +48,6 @@ use tokio_util::codec::Framed;
 pub type SimpleMessageClient = Guarded<SimpleMessageWire>;
 
 impl SimpleMessageClient {
-    /// The client for a `kind = "simple-message"` link; does not connect yet.
-    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
-        let LinkConfig::SimpleMessage(link) = &config.link else {
-            return Err(ConfigError::Invalid {
-                field: "link.kind",
-                reason: "this client speaks simple-message only".into(),
-            }
-            .into());
-        };
-        let settings = config.validate()?;
-        SimpleMessageClient::new(link, settings, limits)
-    }
-
     pub fn new(
         link: &SimpleMessageLink,
         settings: ClientSettings,

@@ -1,7 +1,7 @@
 //! `link = { kind = "ur", host = "..." }`: where a Universal Robots controller is and what the
 //! arm can do; validated here, beside its wire.
 
-use crate::devices::robot::config::{invalid, millis, ConfigError};
+use crate::devices::robot::settings::{invalid, millis, ConfigError};
 use serde::{Deserialize, Serialize};
 
 /// `link = { kind = "ur", host = "...", ... }`: where the controller is and what the arm can do.

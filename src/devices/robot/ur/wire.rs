@@ -22,11 +22,9 @@
 //! no re-send, no sequence numbers, motion goes on without the links, state streamed.
 
 use super::config::UrLinkConfig;
-use super::recipe::Recipe;
-use super::rtde::{kind, ClientPackage, ControllerPackage, RtdeCodec, UrcontrolVersion};
-use super::script::{move_program, stop_program, JointMove};
-use super::state::{UrState, OUTPUT_VARIABLES, SAFETY_FAULT_BASE};
-use crate::devices::robot::config::{ClientSettings, ConfigError, LinkConfig, RobotLinkConfig};
+use super::rtde::UrcontrolVersion;
+use super::script::{as_written, move_program, stop_program, JointMove, RATE_DECIMALS};
+use super::state::{UrState, SAFETY_FAULT_BASE};
 use crate::devices::robot::error::RobotError;
 use crate::devices::robot::guard::{
     Capabilities, Guarded, MoveError, Reading, RobotWire, WireCounters, WireTimeouts,
@@ -34,58 +32,26 @@ use crate::devices::robot::guard::{
 use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
 use crate::devices::robot::message::Identity;
 use crate::devices::robot::seam::SetupError;
-use futures::{SinkExt, StreamExt};
+use crate::devices::robot::settings::ClientSettings;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
-use tokio::sync::watch;
-use tokio::task::JoinHandle;
-use tokio::time::{timeout, timeout_at, Instant};
-use tokio_util::codec::Framed;
+use tokio::time::{timeout, Instant};
+
+mod rtde_session;
+use rtde_session::Session;
 
 /// A UR arm has six joints.
 pub const UR_AXES: usize = 6;
 /// The highest RTDE rate a CB3 controller (major version 3) serves.
 pub const CB3_MAX_FREQUENCY_HZ: f64 = 125.0;
 
-/// What the reader task publishes.
-#[derive(Debug, Clone)]
-enum Feed {
-    Waiting,
-    State { seq: u64, state: Arc<UrState> },
-    Lost(String),
-}
-
-/// One open RTDE session; the reader task ends with it.
-struct Session {
-    feed: watch::Receiver<Feed>,
-    reader: JoinHandle<()>,
-}
-
-impl Drop for Session {
-    fn drop(&mut self) {
-        self.reader.abort();
-    }
-}
-
 /// The UR link behind the guard.
 pub type UrClient = Guarded<UrWire>;
 
 impl UrClient {
-    /// The client for a `kind = "ur"` link; other kinds are refused. Does not connect yet.
-    pub fn from_config(config: &RobotLinkConfig, limits: MotionLimits) -> Result<Self, SetupError> {
-        let settings = config.validate()?;
-        let LinkConfig::Ur(ur) = &config.link else {
-            return Err(SetupError::Config(ConfigError::Invalid {
-                field: "link.kind",
-                reason: "the UR client needs kind = \"ur\"".into(),
-            }));
-        };
-        UrClient::new(ur.clone(), settings, limits)
-    }
-
     /// `config` must be valid ([`UrLinkConfig::validate`]).
     pub fn new(
         config: UrLinkConfig,
@@ -143,229 +109,28 @@ impl UrWire {
         self.timeouts.request.as_millis() as u64
     }
 
-    /// Connects, negotiates and starts the stream.
-    async fn open_session(&mut self) -> Result<Session, RobotError> {
-        let address = self.config.rtde_address();
-        let stream = match timeout(self.timeouts.connect, TcpStream::connect(&address)).await {
-            Ok(Ok(stream)) => stream,
-            Ok(Err(source)) => return Err(self.connect_error(source)),
-            Err(_) => {
-                return Err(self.connect_error(std::io::Error::new(
-                    std::io::ErrorKind::TimedOut,
-                    "connect timed out",
-                )))
-            }
-        };
-        let _ = stream.set_nodelay(true);
-        let mut framed = Framed::new(stream, RtdeCodec);
-        let step = |step: &'static str, detail: String| RobotError::Handshake { step, detail };
-
-        match self
-            .ask(
-                &mut framed,
-                ClientPackage::RequestProtocolVersion(2),
-                "RTDE protocol version",
-            )
-            .await?
-        {
-            ControllerPackage::ProtocolVersionAccepted(true) => {}
-            _ => {
-                return Err(step(
-                    "RTDE protocol version",
-                    "refused RTDE protocol version 2 (needs PolyScope 3.4 or 5.0 and later)".into(),
-                ))
-            }
-        }
-        let version = match self
-            .ask(
-                &mut framed,
-                ClientPackage::GetUrcontrolVersion,
-                "RTDE controller version",
-            )
-            .await?
-        {
-            ControllerPackage::UrcontrolVersion(v) => v,
-            other => {
-                return Err(step(
-                    "RTDE controller version",
-                    format!("unexpected {other:?}"),
-                ))
-            }
-        };
-        if version.major < 5 && self.config.frequency_hz > CB3_MAX_FREQUENCY_HZ {
-            return Err(step(
-                "RTDE output setup",
-                format!(
-                    "a CB3 controller ({}.{}) serves at most {CB3_MAX_FREQUENCY_HZ} Hz, link.frequency_hz is {}",
-                    version.major, version.minor, self.config.frequency_hz
-                ),
-            ));
-        }
-        let variables: Vec<String> = OUTPUT_VARIABLES.iter().map(|v| v.to_string()).collect();
-        let setup = ClientPackage::SetupOutputs {
-            frequency_hz: self.config.frequency_hz,
-            variables: variables.clone(),
-        };
-        let recipe = match self.ask(&mut framed, setup, "RTDE output setup").await? {
-            ControllerPackage::SetupOutputs { recipe_id, types } => {
-                Recipe::from_setup_reply(&variables, recipe_id, &types)
-                    .map_err(|e| step("RTDE output setup", e.to_string()))?
-            }
-            other => return Err(step("RTDE output setup", format!("unexpected {other:?}"))),
-        };
-        if recipe.fields != UrState::recipe(recipe.id).fields {
-            return Err(step(
-                "RTDE output setup",
-                format!("unexpected variable types {:?}", recipe.fields),
-            ));
-        }
-        match self
-            .ask(&mut framed, ClientPackage::Start, "RTDE start")
-            .await?
-        {
-            ControllerPackage::Started(true) => {}
-            _ => {
-                return Err(step(
-                    "RTDE start",
-                    "the controller refused to start the stream".into(),
-                ))
-            }
-        }
-        let identity = Identity {
-            protocol_version: 2,
-            axis_count: UR_AXES,
-            controller_name: format!(
-                "UR-{}.{}.{}.{}",
-                version.major, version.minor, version.bugfix, version.build
-            ),
-        };
-        if self
-            .identity
-            .as_ref()
-            .is_some_and(|previous| previous != &identity)
-        {
-            tracing::warn!(?identity, "UR controller version changed across reconnect");
-        }
-        self.identity = Some(identity);
-        self.version = Some(version);
-        let (tx, feed) = watch::channel(Feed::Waiting);
-        let reader = tokio::spawn(read_feed(
-            framed,
-            recipe,
-            tx,
-            self.last_seq,
-            self.rejected.clone(),
-        ));
-        Ok(Session { feed, reader })
-    }
-
-    fn connect_error(&self, source: std::io::Error) -> RobotError {
-        RobotError::Connect {
-            endpoint: self.endpoint(),
-            attempts: 1,
-            source,
-        }
-    }
-
-    /// Sends one control package and waits for the reply of the same type (text messages in
-    /// between are logged, anything else skipped).
-    async fn ask(
-        &mut self,
-        framed: &mut Framed<TcpStream, RtdeCodec>,
-        request: ClientPackage,
-        what: &'static str,
-    ) -> Result<ControllerPackage, RobotError> {
-        let raw = request.encode().map_err(|e| RobotError::Handshake {
-            step: what,
-            detail: e.to_string(),
-        })?;
-        let expected = raw.kind;
-        let deadline = Instant::now() + self.timeouts.request;
-        let timed_out = || RobotError::Timeout {
-            verb: what,
-            timeout_ms: self.timeouts.request.as_millis() as u64,
-            attempts: 1,
-        };
-        match timeout_at(deadline, framed.send(raw)).await {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(self.disconnected(format!("write failed: {e}"))),
-            Err(_) => return Err(timed_out()),
-        }
-        loop {
-            let raw = match timeout_at(deadline, framed.next()).await {
-                Err(_) => return Err(timed_out()),
-                Ok(None) => return Err(self.disconnected("connection closed during the handshake")),
-                Ok(Some(Err(e))) => return Err(self.disconnected(format!("read failed: {e}"))),
-                Ok(Some(Ok(raw))) => raw,
-            };
-            match ControllerPackage::decode(&raw) {
-                Ok(reply) if raw.kind == expected => return Ok(reply),
-                Ok(ControllerPackage::Text {
-                    message,
-                    source,
-                    level,
-                }) => {
-                    tracing::info!(%source, level, "UR controller says: {message}");
-                }
-                Ok(_) => {}
-                Err(e) if raw.kind == expected => {
-                    return Err(RobotError::Handshake {
-                        step: what,
-                        detail: e.to_string(),
-                    })
-                }
-                Err(e) => {
-                    self.rejected.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(error = %e, "RTDE package dropped");
-                }
-            }
-        }
-    }
-
-    /// The first package numbered above `after`, waiting at most until `deadline`.
-    async fn package_after(
-        &mut self,
-        after: u64,
-        deadline: Instant,
-    ) -> Result<(u64, Arc<UrState>), RobotError> {
-        let Some(session) = self.session.as_mut() else {
-            return Err(self.disconnected("not connected"));
-        };
-        loop {
-            let feed = session.feed.borrow_and_update().clone();
-            match feed {
-                Feed::State { seq, state } if seq > after => {
-                    self.last_seq = self.last_seq.max(seq);
-                    return Ok((seq, state));
-                }
-                Feed::Lost(reason) => return Err(self.disconnected(reason)),
-                _ => {}
-            }
-            match timeout_at(deadline, session.feed.changed()).await {
-                Ok(Ok(())) => {}
-                Ok(Err(_)) => return Err(self.disconnected("the RTDE reader ended")),
-                Err(_) => {
-                    self.counters.timeouts += 1;
-                    let ms = self.timeout_ms();
-                    return Err(RobotError::Timeout {
-                        verb: "RTDE data",
-                        timeout_ms: ms,
-                        attempts: 1,
-                    });
-                }
-            }
-        }
-    }
-
-    /// The `movej` a target asks for: `speed_pct` of the configured speed and acceleration.
+    /// The `movej` a target asks for: `speed_pct` of the configured speed and acceleration,
+    /// as the program text writes it. The speed is never written above the one asked for:
+    /// the guard holds the cap on [`RobotWire::as_sent`], and a rate rounded up to the text's
+    /// decimals would pass it by up to half a unit of the last one.
     pub fn joint_move(&self, target: &MoveTarget) -> JointMove {
         let fraction = target.speed_pct / 100.0;
-        JointMove {
+        let mut m = JointMove {
             q_rad: target.joints_deg.iter().map(|q| q.to_radians()).collect(),
             v_rad_s: (fraction * self.config.max_joint_speed_deg_s).to_radians(),
             a_rad_s2: (fraction * self.config.max_joint_accel_deg_s2).to_radians(),
         }
-        .as_written()
+        .as_written();
+        let unit = 10f64.powi(-(RATE_DECIMALS as i32));
+        while m.v_rad_s > 0.0 && self.speed_pct_of(m.v_rad_s) > target.speed_pct {
+            m.v_rad_s = as_written(m.v_rad_s - unit, RATE_DECIMALS).max(0.0);
+        }
+        m
+    }
+
+    /// A `movej` speed as a percentage of the configured joint speed.
+    fn speed_pct_of(&self, v_rad_s: f64) -> f64 {
+        v_rad_s.to_degrees() / self.config.max_joint_speed_deg_s * 100.0
     }
 
     /// Opens the secondary interface and writes one program. `Ok` means written, nothing more.
@@ -513,14 +278,15 @@ impl RobotWire for UrWire {
     }
 
     fn as_sent(&self, target: &MoveTarget) -> MoveTarget {
+        let m = self.joint_move(target);
         MoveTarget {
-            joints_deg: self
-                .joint_move(target)
-                .q_rad
-                .iter()
-                .map(|q| q.to_degrees())
-                .collect(),
-            speed_pct: target.speed_pct,
+            joints_deg: m.q_rad.iter().map(|q| q.to_degrees()).collect(),
+            // The speed the controller reads (0 when the text rounds it away: refused).
+            speed_pct: if target.speed_pct.is_nan() {
+                target.speed_pct
+            } else {
+                self.speed_pct_of(m.v_rad_s)
+            },
         }
     }
 
@@ -587,59 +353,4 @@ pub fn safety_mode_name(mode: i32) -> Option<&'static str> {
         13 => "system three-position enabling stop",
         _ => return None,
     })
-}
-
-/// Reads packages until the stream ends, publishing each decoded state.
-async fn read_feed(
-    mut framed: Framed<TcpStream, RtdeCodec>,
-    recipe: Recipe,
-    tx: watch::Sender<Feed>,
-    mut seq: u64,
-    rejected: Arc<AtomicU64>,
-) {
-    loop {
-        let raw = match framed.next().await {
-            None => {
-                tx.send_replace(Feed::Lost("the controller closed RTDE".into()));
-                return;
-            }
-            Some(Err(e)) => {
-                tx.send_replace(Feed::Lost(format!("RTDE stream unusable: {e}")));
-                return;
-            }
-            Some(Ok(raw)) => raw,
-        };
-        if raw.kind != kind::DATA_PACKAGE {
-            if let Ok(ControllerPackage::Text {
-                message,
-                source,
-                level,
-            }) = ControllerPackage::decode(&raw)
-            {
-                tracing::info!(%source, level, "UR controller says: {message}");
-            } else {
-                rejected.fetch_add(1, Ordering::Relaxed);
-            }
-            continue;
-        }
-        let state = ControllerPackage::decode(&raw).and_then(|p| match p {
-            ControllerPackage::Data { recipe_id, body } => recipe
-                .decode(recipe_id, &body)
-                .and_then(|values| UrState::from_values(&values)),
-            _ => Err(super::rtde::RtdeError::UnknownType(raw.kind)),
-        });
-        match state {
-            Ok(state) => {
-                seq += 1;
-                tx.send_replace(Feed::State {
-                    seq,
-                    state: Arc::new(state),
-                });
-            }
-            Err(e) => {
-                rejected.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(error = %e, "RTDE data package dropped");
-            }
-        }
-    }
 }

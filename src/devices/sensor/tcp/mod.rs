@@ -1,11 +1,13 @@
 //! The sensor protocol of `protocol/sensor.md` over TCP: our own sensor bridge and the mock.
 //!
+//! - [`message`]: the messages as values, millimetres to counts and back.
 //! - [`codec`]: the wire format (length-checked binary frames with a CRC, resynchronising on
 //!   loss of sync).
 //! - [`TcpWire`]: the protocol as a [`crate::devices::sensor::link::SensorWire`];
 //!   [`TcpLineSensor`] is the link skeleton over it.
 
 pub mod codec;
+pub mod message;
 mod wire;
 
 pub use wire::{TcpFrame, TcpWire};
