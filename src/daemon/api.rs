@@ -124,6 +124,21 @@ pub struct Outcomes {
     pub verifying: bool,
     /// How the last `verify` since the daemon started ended.
     pub verify: Option<Verified>,
+    /// The last scheduled check (`[verify] every` / `at`) since the daemon started.
+    pub scheduled_check: Option<ScheduledCheck>,
+}
+
+/// A scheduled check: when it came due, whether it ran, and why not.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduledCheck {
+    /// When it came due, Unix seconds.
+    pub unix_s: u64,
+    /// It moved the robot and measured (its reply is `verify`).
+    pub ran: bool,
+    /// Why it was skipped, or why the verification it ran failed; `null` when it ran and
+    /// gave a reply.
+    pub reason: Option<String>,
 }
 
 /// A result's key figures: the identified `t_flange_sensor` (mm, degrees, `trans-rz-ry-rx`),
@@ -490,7 +505,12 @@ pub struct Taught {
 #[serde(deny_unknown_fields)]
 pub struct Verified {
     pub calibration: String,
+    /// Poses measured (those left out not counted).
     pub poses: usize,
+    /// Poses left out because every reading of them was refused by the quality gate, one
+    /// line each (`pose K: why`); absent when none was.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<String>,
     /// Largest jig-origin deviation from the poses' mean, mm.
     pub max_deviation_mm: f64,
     /// The threshold it was judged against, mm.

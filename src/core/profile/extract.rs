@@ -7,8 +7,10 @@
 //!    can be open at once, so a stray point inside a string does not cut the string in two, and
 //!    a string in front of the background is its own cluster.
 //! 3. Classify: too few points → spurious; at most [`ExtractionSettings::max_string_width_mm`]
-//!    wide → a string; wider and well behind the deepest string → background; wider and not
-//!    behind → an obstacle or merged strings, which rejects the profile.
+//!    wide → a string, unless it carries on a wider cluster's surface across a string-sized gap
+//!    (a piece of the background cut off behind a string); wider and well behind the deepest
+//!    string → background; wider and not behind → an obstacle or merged strings, which rejects
+//!    the profile.
 //! 4. Centre: the median `y` and the median `z` of each string cluster, plus
 //!    [`ExtractionSettings::depth_bias_mm`]: the sensor sees the near surface of the round
 //!    string, not its axis. For a string of radius `r` seen over the central 80 % of its width,
@@ -495,6 +497,17 @@ fn cluster_points(sorted: &[Vector2<f64>], settings: &ExtractionSettings) -> Vec
 
 /// Step 3.
 fn classify(growing: Vec<Growing>, settings: &ExtractionSettings) -> Vec<Cluster> {
+    // First and last point of each cluster, `(y, z)`, before the medians sort them.
+    let ends: Vec<[(f64, f64); 2]> = growing
+        .iter()
+        .map(|g| {
+            let first = (
+                g.ys.first().copied().unwrap_or(f64::NAN),
+                g.zs.first().copied().unwrap_or(f64::NAN),
+            );
+            [first, g.last()]
+        })
+        .collect();
     let mut clusters: Vec<Cluster> = growing
         .into_iter()
         .map(|g| {
@@ -523,6 +536,7 @@ fn classify(growing: Vec<Growing>, settings: &ExtractionSettings) -> Vec<Cluster
             cluster
         })
         .collect();
+    background_fragments(&mut clusters, &ends, settings);
     let deepest_string = clusters
         .iter()
         .filter(|c| c.kind == ClusterKind::String)
@@ -536,6 +550,36 @@ fn classify(growing: Vec<Growing>, settings: &ExtractionSettings) -> Vec<Cluster
         }
     }
     clusters
+}
+
+/// A narrow cluster that carries on a wide one's surface across a gap a string could fill
+/// is a piece of that background, not a string: the background is cut behind a string whose
+/// visible columns leave a gap just over [`ExtractionSettings::split_gap_mm`], and the piece
+/// between such a string and the end of the field of view (or another string) can be
+/// narrower than a string. Counted as a string, it would be the "deepest string" and turn the
+/// whole background into an obstacle in front of the strings.
+fn background_fragments(
+    clusters: &mut [Cluster],
+    ends: &[[(f64, f64); 2]],
+    settings: &ExtractionSettings,
+) {
+    let reach_mm = settings.max_string_width_mm + settings.split_gap_mm;
+    let continues = |a: (f64, f64), b: (f64, f64)| {
+        let gap = b.0 - a.0;
+        (0.0..=reach_mm).contains(&gap) && (a.1 - b.1).abs() <= settings.depth_jump_mm
+    };
+    let fragments: Vec<usize> = (0..clusters.len())
+        .filter(|&i| clusters[i].kind == ClusterKind::String)
+        .filter(|&i| {
+            (0..clusters.len()).any(|w| {
+                clusters[w].kind == ClusterKind::Background
+                    && (continues(ends[w][1], ends[i][0]) || continues(ends[i][1], ends[w][0]))
+            })
+        })
+        .collect();
+    for i in fragments {
+        clusters[i].kind = ClusterKind::Background;
+    }
 }
 
 /// The median (mean of the middle two for an even count); NaN for no values.

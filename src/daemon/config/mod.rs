@@ -8,6 +8,7 @@
 //!
 //! - [`raw`]: the schema of every section but the campaigns, as written.
 //! - [`raw_campaign`]: the `[campaigns.<name>]` tables as written.
+//! - [`raw_verify`]: `[verify]`: the test's figures and the scheduled checks.
 //! - [`settings`]: the validated settings ([`Settings`]) and a placement's pose source.
 //! - [`validate`]: stage two, the cross-field checks per section ([`Settings::from_raw`]).
 //! - [`campaigns`]: the checks of the campaign tables.
@@ -19,6 +20,7 @@ pub mod field_path;
 pub mod load;
 pub mod raw;
 pub mod raw_campaign;
+pub mod raw_verify;
 pub mod settings;
 #[cfg(test)]
 mod tests;
@@ -34,5 +36,6 @@ pub use raw::{
     CampaignDefaults, NoiseFigures, RawConfig, RawEstimator, RawJig, RawLinks, RawRobot, RawSensor,
     RawState,
 };
+pub use raw_verify::{RawVerify, VerifySchedule};
 pub use raw_campaign::{MovedJoints, RawCampaign, RawGenerate, RawPlacement, WholeArm};
 pub use settings::{GenerateSettings, PlacementSettings, PoseSource, Settings};

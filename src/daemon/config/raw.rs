@@ -52,9 +52,9 @@ pub struct RawConfig {
     /// When a result is good enough to accept, and `verify`'s threshold.
     #[serde(default)]
     pub acceptance: AcceptanceCriteria,
-    /// `ctl verify`'s statistical test (`core::verify`).
+    /// `ctl verify`'s statistical test (`core::verify`) and the scheduled checks.
     #[serde(default)]
-    pub verify: crate::core::verify::VerifyOptions,
+    pub verify: super::raw_verify::RawVerify,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

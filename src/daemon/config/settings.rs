@@ -88,6 +88,8 @@ pub struct Settings {
     pub acceptance: AcceptanceCriteria,
     /// `[verify]`: the verification test's false-alarm rate and limits.
     pub verify: crate::core::verify::VerifyOptions,
+    /// `[verify] every`, `at`, `unattended`: the checks the daemon runs on its own.
+    pub verify_schedule: super::raw_verify::VerifySchedule,
 }
 
 impl Settings {

@@ -282,9 +282,11 @@ impl Settings {
             };
             (FieldPath::at(&[key("acceptance"), key(field)]), message)
         })?;
-        raw.verify
-            .validate()
-            .map_err(|(field, message)| (FieldPath::at(&[key("verify"), key(field)]), message))?;
+        let verify_at = |(field, message): (&str, String)| {
+            (FieldPath::at(&[key("verify"), key(field)]), message)
+        };
+        raw.verify.options().validate().map_err(verify_at)?;
+        let verify_schedule = raw.verify.schedule().map_err(verify_at)?;
         // `serve` opens (and creates) the directory: a path that is already a file, or
         // cannot be looked at, is refused here so `check-config` refuses it too.
         match std::fs::metadata(&raw.state.directory) {
@@ -362,7 +364,8 @@ impl Settings {
             plan: raw.plan,
             sim: raw.sim.unwrap_or_default(),
             acceptance: raw.acceptance,
-            verify: raw.verify,
+            verify: raw.verify.options(),
+            verify_schedule,
         })
     }
 }

@@ -10,7 +10,9 @@
 //! Safety rules of the campaign, enforced here (the robot link's own contract, limits,
 //! readiness, settling and the STOP policy, is the robot guard's, `devices/robot/guard`):
 //! - the robot moves only inside a `start`, `continue`, `resume` or `verify` that an operator
-//!   sent; the engine never moves at start-up, after a reconnect or after a restart;
+//!   sent, or a scheduled check (`scheduled`) where `[verify] unattended = true` allows one
+//!   and the robot is idle; the engine never moves at start-up, after a reconnect or after a
+//!   restart;
 //! - `abort` drops the running step at once and sends STOP; `stop` does the same and pauses
 //!   the campaign; a STOP that does not get through is retried for a few seconds (the guard's
 //!   one STOP policy), and the operator is told at once;
@@ -26,7 +28,8 @@
 //! [`health`], the devices' state as `status` shows it; `commands`, the operator's commands;
 //! `preflight`, the checks before motion and the planning glue; `predict`, the
 //! prediction again from each placement's measured jig pose (listed poses); `measure`, a pose's
-//! measurement and the quality gate; `verify`; `check` (devices read, one trigger, no
+//! measurement and the quality gate; `verify`; `scheduled`, the checks `[verify] every` / `at`
+//! run on their own; `check` (devices read, one trigger, no
 //! motion); [`motion`], the motion the daemon may have outstanding and the STOP it asks the
 //! guard for; [`persist`], every store write on the blocking
 //! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
@@ -44,6 +47,7 @@ pub mod persist;
 mod predict;
 mod preflight;
 mod race;
+mod scheduled;
 #[cfg(test)]
 mod tests;
 mod verify;
@@ -235,6 +239,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         tokio::pin!(shutdown);
         self.publish(&inbox);
         let mut beat = tokio::time::interval(HEARTBEAT);
+        let mut schedule = scheduled::Due::start(self.settings.verify_schedule);
         loop {
             let phase = self.current.as_ref().map(|c| c.record.phase);
             let busy = matches!(
@@ -254,11 +259,28 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 }
                 continue;
             }
+            let mut scheduled = false;
             let req = tokio::select! {
                 biased;
                 _ = &mut shutdown => { self.shut_down(&inbox, false).await; return; }
                 _ = beat.tick() => { self.heartbeat.fetch_add(1, Ordering::Relaxed); continue; }
                 req = inbox.commands.recv() => req,
+                _ = schedule.wait() => {
+                    schedule.ran();
+                    match self.scheduled_refusal().await {
+                        Some(reason) => {
+                            self.scheduled_skipped(reason);
+                            self.publish(&inbox);
+                            continue;
+                        }
+                        None => {
+                            // Runs as the command would; its reply goes to the log.
+                            scheduled = true;
+                            let (reply, _) = tokio::sync::oneshot::channel();
+                            Some(Request { command: Command::Verify, reply })
+                        }
+                    }
+                }
             };
             let Some(req) = req else {
                 self.shut_down(&inbox, false).await;
@@ -281,6 +303,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 self.outcomes.verifying = false;
                 if let Ok(Reply::Verified(v)) = &answer {
                     self.outcomes.verify = Some(v.clone());
+                }
+                if scheduled {
+                    self.scheduled_ran(&answer);
                 }
                 self.publish(&inbox);
                 let _ = caller.send(answer);

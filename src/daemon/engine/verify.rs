@@ -280,7 +280,8 @@ fn verified(settings: &Settings, plan: VerifyPlan, measured: Measured) -> Verifi
     };
     Verified {
         calibration: plan.calibration,
-        poses: plan.poses.len(),
+        poses: measured.observations.len(),
+        skipped: measured.skipped.clone(),
         max_deviation_mm: spread,
         threshold_mm: criteria.max_verify_deviation_mm,
         verdict,
@@ -300,9 +301,31 @@ fn judge_measured(
         threshold_mm: settings.acceptance.max_verify_deviation_mm,
     };
     let new = || fit_scp(&plan.cell, &measured.observations).map_err(|e| e.to_string());
+    // The reference at the poses measured (a pose left out leaves its reference out too, so
+    // that what the SCP-only model leaves still cancels).
+    let measured_poses: Vec<Vec<f64>> = measured
+        .observations
+        .iter()
+        .map(|o| o.joints_rad.iter().map(|v| v.to_degrees()).collect())
+        .collect();
+    let at_measured = |reference: &[Observation]| -> Vec<Observation> {
+        reference
+            .iter()
+            .filter(|r| {
+                measured_poses.iter().any(|q| {
+                    q.len() == r.joints_rad.len()
+                        && q.iter()
+                            .zip(&r.joints_rad)
+                            .all(|(a, b)| (a - b.to_degrees()).abs() <= SAME_POSE_DEG)
+                })
+            })
+            .cloned()
+            .collect()
+    };
     let (new, baseline) = match &plan.baseline {
         BaselineSource::FixedJig { reference, prior } => {
-            let fit = fit_change_fixed_jig(&plan.cell, prior, reference, &measured.observations)
+            let reference = at_measured(reference);
+            let fit = fit_change_fixed_jig(&plan.cell, prior, &reference, &measured.observations)
                 .map_err(|e| e.to_string())?;
             let change = ChangeEstimate::of_fixed_jig(&fit, &plan.cell.t_flange_sensor);
             return judge_change(&change, Some(spread), &settings.verify)
@@ -311,7 +334,8 @@ fn judge_measured(
         BaselineSource::Reference(obs) => (
             new()?,
             Baseline::Reference(
-                fit_scp(&plan.cell, obs).map_err(|e| format!("the reference samples: {e}"))?,
+                fit_scp(&plan.cell, &at_measured(obs))
+                    .map_err(|e| format!("the reference samples: {e}"))?,
             ),
         ),
         BaselineSource::Prior(cov) => (
@@ -371,6 +395,8 @@ enum VerifyError {
 /// What verify measured: the samples, and the spread of the jig origin in the base frame.
 struct Measured {
     observations: Vec<Observation>,
+    /// The poses left out (every reading refused by the gate), why, one line each.
+    skipped: Vec<String>,
     /// Largest distance of the jig origin from its mean over the poses, mm.
     max_deviation_mm: f64,
 }
@@ -387,12 +413,28 @@ async fn verify_job<R: RobotController, S: LineSensor>(
     let t_flange_sensor = cell.t_flange_sensor.to_isometry();
     let mut origins = Vec::new();
     let mut observations = Vec::new();
-    for q in poses {
+    let mut skipped = Vec::new();
+    for (k, q) in poses.iter().enumerate() {
         health.robot_ready(devices.robot.state().await)?;
         let joints = move_to_pose(devices, health, settings, own, q).await?;
-        let reading = read_five_points(devices, health, settings).await?;
-        let (pose, labelled) =
-            gate(settings, &reading.points).map_err(|e| VerifyError::Refused(e.to_string()))?;
+        // Retaken as the campaign retakes a pose, then left out (the test needs two poses).
+        let mut refusal = String::new();
+        let mut gated = None;
+        for _ in 0..=settings.campaign.retakes {
+            let reading = read_five_points(devices, health, settings).await?;
+            match gate(settings, &reading.points) {
+                Ok(g) => {
+                    gated = Some(g);
+                    break;
+                }
+                Err(e) => refusal = e.to_string(),
+            }
+        }
+        let Some((pose, labelled)) = gated else {
+            tracing::warn!(pose = k + 1, "verify: pose left out: {refusal}");
+            skipped.push(format!("pose {}: {refusal}", k + 1));
+            continue;
+        };
         let radians: Vec<f64> = joints.iter().map(|v| v.to_radians()).collect();
         let t_base_flange = cell
             .robot
@@ -408,8 +450,17 @@ async fn verify_job<R: RobotController, S: LineSensor>(
             points: labelled,
         });
     }
+    if observations.len() < 2 {
+        return Err(VerifyError::Refused(format!(
+            "verify measured {} of {} poses, at least 2 are needed: {}",
+            observations.len(),
+            poses.len(),
+            skipped.join("; ")
+        )));
+    }
     let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
     Ok(Measured {
+        skipped,
         observations,
         max_deviation_mm: origins
             .iter()

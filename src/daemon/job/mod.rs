@@ -301,6 +301,10 @@ pub struct Job {
     pub calibration: Option<JobCalibration>,
     /// The last `verify` since the daemon started.
     pub verify: Option<Verified>,
+    /// The last scheduled check since the daemon started (`[verify] every` / `at`): ran,
+    /// or skipped and why. Absent before the first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheduled_check: Option<crate::daemon::api::ScheduledCheck>,
 }
 
 impl Job {
@@ -378,6 +382,7 @@ impl Job {
                 accepted_unix_s: outcomes.calibration_accepted_unix_s,
             }),
             verify: outcomes.verify.clone(),
+            scheduled_check: outcomes.scheduled_check.clone(),
         }
     }
 

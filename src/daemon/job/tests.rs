@@ -39,6 +39,7 @@ fn status(phase: Option<Phase>, verdict: Option<Outcome>) -> Status {
             calibration_accepted_unix_s: Some(1_797_602_992),
             verifying: false,
             verify: None,
+            scheduled_check: None,
         }),
     }
 }
