@@ -17,10 +17,8 @@ pub struct RawVerify {
     pub jig_fixed: bool,
     /// Run a scheduled check this often (`"8h"`, `"30min"`, `"90s"`, `"1d"`), from the
     /// daemon's start; absent: no periodic check.
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub every: Option<String>,
     /// Run a scheduled check every day at this time, UTC (`"HH:MM"`); absent: none.
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub at: Option<String>,
     /// A scheduled check may move the robot with nobody at the cell. `false` (the default):
     /// every scheduled check is skipped and logged, nothing moves.

@@ -7,6 +7,7 @@
 
 use crate::daemon::api::{EngineError, Status};
 use crate::daemon::job::{Job, JobCommand, Step};
+use crate::core::verify::DriftVerdict;
 use crate::report::verdict::Outcome;
 
 /// The map's version (input register 0); a change of layout changes it.
@@ -46,8 +47,9 @@ pub mod ir {
     pub const SCP_STD: u16 = 28;
     pub const VERIFY_DEVIATION_MM: u16 = 40;
     pub const VERIFY_VERDICT: u16 = 42;
-    pub const RESERVED_43: u16 = 43;
-    /// Reserved for the verification's estimated change of the SCP (NaN until then).
+    /// The last `verify`'s statistical test: 0 none, 1 ok, 2 drift, 3 recalibrate.
+    pub const VERIFY_TEST_VERDICT: u16 = 43;
+    /// The last `verify`'s estimated change of the sensor origin, mm (f32; NaN: no test).
     pub const ESTIMATED_CHANGE_MM: u16 = 44;
     /// Age of the active calibration, s, u32 high word first.
     pub const CALIBRATION_AGE_S: u16 = 46;
@@ -378,7 +380,17 @@ impl Handshake {
             &[verify.map_or(f64::NAN, |v| v.max_deviation_mm)],
         );
         r[ir::VERIFY_VERDICT as usize] = verdict_code(verify.map(|v| v.verdict));
-        put_floats(&mut r, ir::ESTIMATED_CHANGE_MM, &[f64::NAN]);
+        let test = verify.and_then(|v| v.test.as_ref());
+        r[ir::VERIFY_TEST_VERDICT as usize] = test.map_or(0, |t| match t.verdict {
+            DriftVerdict::Ok => 1,
+            DriftVerdict::Drift => 2,
+            DriftVerdict::Recalibrate => 3,
+        });
+        put_floats(
+            &mut r,
+            ir::ESTIMATED_CHANGE_MM,
+            &[test.map_or(f64::NAN, |t| t.translation_change_mm)],
+        );
         let age = job
             .calibration
             .as_ref()

@@ -204,3 +204,24 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_last_verify_test_fills_its_verdict_and_estimated_change() {
+    let h = connected();
+    let r = inputs(&h, None);
+    assert_eq!(r[ir::VERIFY_TEST_VERDICT as usize], 0, "no verify yet");
+    let none = f32::from_bits((u32::from(r[44]) << 16) | u32::from(r[45]));
+    assert!(none.is_nan());
+    // The verify reply of protocol/operator.md's transcript.
+    let verified: crate::daemon::api::Verified = serde_json::from_str(
+        r#"{"calibration":"cal-000003","poses":3,"max_deviation_mm":0.17,"threshold_mm":1.0,"verdict":"pass","test":{"verdict":"recalibrate","baseline":"fixed_jig","statistic":41.0,"degrees_of_freedom":6,"critical_value":16.81,"p_value":1e-7,"false_alarm_rate":0.01,"change":{"x":0.012,"y":0.5,"z":0.008,"rx":0.004,"ry":-0.006,"rz":0.1},"change_std":{"x":0.04,"y":0.035,"z":0.05,"rx":0.012,"ry":0.014,"rz":0.01},"held":[],"translation_change_mm":0.5002,"rotation_change_deg":0.1,"max_translation_change_mm":0.3,"max_rotation_change_deg":0.1,"share_of_limit":1.667,"reasons":[]}}"#,
+    )
+    .unwrap();
+    let mut s = status(None);
+    s.outcomes.verify = Some(verified);
+    let r = h.input_registers(&Job::of(&s), &s, 7, 1_000);
+    assert_eq!(r[ir::VERIFY_TEST_VERDICT as usize], 3);
+    let at = ir::ESTIMATED_CHANGE_MM as usize;
+    let mm = f32::from_bits((u32::from(r[at]) << 16) | u32::from(r[at + 1]));
+    assert!((mm - 0.5002).abs() < 1e-6, "{mm}");
+}

@@ -1,0 +1,118 @@
+//! Scheduled checks (`[verify] every`, `unattended`) on paused tokio time: a check that comes
+//! due while unattended motion is not allowed is skipped, logged in the job's
+//! `scheduled_check`, and nothing moves (the mock controller receives no MOVE); where it is
+//! allowed, a sensor knocked on the flange after the accepted campaign is caught by the check
+//! alone, nobody sending `verify`.
+//!
+//! The campaign runs in real time; the clock is paused only once the daemon is idle
+//! (`tokio::time::pause` needs the current-thread runtime, so the mock cell and the daemon
+//! share it). The mock robot's motion runs on the wall clock: its moves (milliseconds at
+//! 3000 deg/s) end well within the settle deadline the paused clock runs through.
+
+use crate::daemon_harness::{config, drive, start_cell, start_named, Daemon, End, RobotLink, QUICK};
+use scpcal::core::verify::{pose6, DriftVerdict};
+use scpcal::daemon::api::{Command, ScheduledCheck, Verified};
+use scpcal::daemon::operator::protocol::StreamLine;
+use scpcal::daemon::operator::OperatorClient;
+use std::time::Duration;
+
+const EVERY: Duration = Duration::from_secs(3600);
+
+/// The job's `scheduled_check` and `verify`, once a scheduled check has been handled; waits
+/// on the status stream (each change), never on a fixed sleep.
+async fn scheduled_check(
+    control: &mut OperatorClient,
+    daemon: &Daemon,
+) -> (ScheduledCheck, Option<Verified>) {
+    let mut sub = daemon
+        .client()
+        .await
+        .subscribe()
+        .await
+        .expect("subscribe");
+    loop {
+        let status = control.call(Command::Status).await.expect("status");
+        let job = &status["job"];
+        if !job["scheduled_check"].is_null() && job["step"].is_null() {
+            let check: ScheduledCheck =
+                serde_json::from_value(job["scheduled_check"].clone()).expect("shape");
+            let verify: Option<Verified> =
+                serde_json::from_value(job["verify"].clone()).expect("shape");
+            return (check, verify);
+        }
+        match sub.next().await {
+            Ok(Some(StreamLine::Shutdown)) | Ok(None) | Err(_) => {
+                panic!("the status stream ended before a scheduled check")
+            }
+            Ok(Some(_)) => {}
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_scheduled_check_not_allowed_is_skipped_and_nothing_moves() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let mut raw = config(&cell, dir.path(), RobotLink::Tcp);
+    raw.verify.every = Some("1h".into());
+    assert!(!raw.verify.unattended, "never allowed by default");
+    let daemon = Daemon::start(raw).await;
+    let mut control = daemon.client().await;
+    let moves_before = cell.robot.counters().moves_started;
+    tokio::time::pause();
+    tokio::time::advance(EVERY + Duration::from_secs(1)).await;
+    let (check, verify) = scheduled_check(&mut control, &daemon).await;
+    assert!(!check.ran, "{check:?}");
+    let reason = check.reason.unwrap_or_default();
+    assert!(reason.contains("[verify] unattended = false"), "{reason}");
+    assert!(verify.is_none(), "no verify ran: {verify:?}");
+    // Observed at the wire: the controller received no MOVE.
+    assert_eq!(cell.robot.counters().moves_started, moves_before);
+    assert!(cell.robot.received_moves().is_empty());
+    tokio::time::resume();
+    daemon.stop().await;
+}
+
+#[tokio::test]
+async fn a_bumped_sensor_is_caught_by_a_scheduled_check() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let mut raw = config(&cell, dir.path(), RobotLink::Tcp);
+    raw.verify.every = Some("1h".into());
+    raw.verify.unattended = true;
+    let daemon = Daemon::start(raw).await;
+    let mut control = daemon.client().await;
+    let mut events = crate::daemon_harness::Events::subscribe(daemon.addr).await;
+    start_named(&mut control, QUICK).await;
+    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+    control.call(Command::Accept { force: true }).await.unwrap();
+    drop(events);
+
+    // Knocked by 0.5 mm along the flange's y and 0.1° about z, beyond the limits; nobody
+    // sends verify.
+    cell.mount.bump(&pose6([0.0, 0.5, 0.0, 0.0, 0.0, 0.1]));
+    let moves_before = cell.robot.counters().moves_started;
+    tokio::time::pause();
+    tokio::time::advance(EVERY + Duration::from_secs(1)).await;
+    let (check, verify) = scheduled_check(&mut control, &daemon).await;
+    assert!(check.ran, "{check:?}");
+    assert_eq!(check.reason, None, "{check:?}");
+    let verify = verify.expect("the scheduled check's reply");
+    let test = verify.test.expect("a test");
+    assert_eq!(test.verdict, DriftVerdict::Recalibrate, "{test:?}");
+    assert!(
+        (test.change.y - 0.5).abs() < 4.0 * test.change_std.y + 0.05,
+        "estimated {} ± {} mm",
+        test.change.y,
+        test.change_std.y
+    );
+    assert!(cell.robot.counters().moves_started > moves_before);
+    // Stored like an operator's verify.
+    let stored = scpcal::daemon::verifications::load_all(dir.path());
+    assert!(
+        stored.iter().any(|r| r.test.as_ref().is_some_and(|t| t.verdict == DriftVerdict::Recalibrate)),
+        "{stored:?}"
+    );
+    tokio::time::resume();
+    daemon.stop().await;
+}
