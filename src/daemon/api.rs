@@ -524,6 +524,11 @@ pub struct Verified {
     /// Why there is no `test`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub test_error: Option<String>,
+    /// The trend over every stored verification of this calibration, this one included
+    /// (`core::verify::trend`): the creep rate per component and which are significant.
+    /// Absent with fewer than 3 tested verifications.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trend: Option<crate::core::verify::trend::Trend>,
 }
 
 /// `check`: what the devices say where the robot stands; nothing moved. Each item is `null`

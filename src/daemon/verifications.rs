@@ -18,6 +18,10 @@ pub struct VerificationRecord {
     pub format: String,
     pub calibration: String,
     pub unix_s: u64,
+    /// The same instant in milliseconds (absent in records written before it was kept):
+    /// the trend's time axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unix_ms: Option<u64>,
     pub poses: usize,
     pub max_deviation_mm: f64,
     pub threshold_mm: f64,
@@ -52,7 +56,15 @@ pub fn save(state_dir: &Path, record: &VerificationRecord) -> Result<PathBuf, St
             }
         })
         .collect();
-    let path = dir.join(format!("{:012}-{safe}.json", record.unix_s));
+    // Seconds first (the older names sort with these), milliseconds, and a counter for two
+    // records in the same millisecond.
+    let ms = record.unix_ms.map_or(0, |ms| ms % 1000);
+    let mut path = dir.join(format!("{:012}.{ms:03}-{safe}.json", record.unix_s));
+    let mut n = 1;
+    while path.exists() {
+        n += 1;
+        path = dir.join(format!("{:012}.{ms:03}-{safe}-{n}.json", record.unix_s));
+    }
     let mut json = serde_json::to_vec_pretty(record)
         .map_err(|e| StoreIoError::new("encode", &path, std::io::Error::other(e)))?;
     json.push(b'\n');
@@ -71,7 +83,7 @@ pub fn load_all(state_dir: &Path) -> Vec<VerificationRecord> {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     paths.sort();
-    paths
+    let mut records: Vec<VerificationRecord> = paths
         .iter()
         .filter_map(|p| {
             let read = std::fs::read(p).ok()?;
@@ -83,7 +95,17 @@ pub fn load_all(state_dir: &Path) -> Vec<VerificationRecord> {
                 }
             }
         })
-        .collect()
+        .collect();
+    // Stable: records of the same instant keep their files' order.
+    records.sort_by_key(VerificationRecord::at_ms);
+    records
+}
+
+impl VerificationRecord {
+    /// When it was made, Unix milliseconds (the seconds alone for an older record).
+    pub fn at_ms(&self) -> u64 {
+        self.unix_ms.unwrap_or(self.unix_s.saturating_mul(1000))
+    }
 }
 
 /// The newest record: the last verdict and estimated change.
@@ -100,7 +122,7 @@ pub fn trend_points(records: &[VerificationRecord], calibration: &str) -> Vec<Tr
             let t = r.test.as_ref()?;
             let c = |p: &crate::core::pose::Pose6| std::array::from_fn(|i| p.component(i));
             Some(TrendPoint {
-                unix_s: r.unix_s as f64,
+                unix_s: r.at_ms() as f64 / 1000.0,
                 change: c(&t.change),
                 change_std: c(&t.change_std),
             })
@@ -119,6 +141,7 @@ mod tests {
             format: VerificationRecord::FORMAT.into(),
             calibration: "cal-000001".into(),
             unix_s: t,
+            unix_ms: None,
             poses: 3,
             max_deviation_mm: 0.1,
             threshold_mm: 1.0,

@@ -8,7 +8,8 @@
 
 use crate::core::pose::{Pose6, PoseParams};
 use std::sync::Mutex;
-use std::time::Instant;
+// tokio's clock: the wall clock, or a test's paused one (a creep over paused hours).
+use tokio::time::Instant;
 
 /// Offset and creep of the true sensor mounting.
 #[derive(Debug)]

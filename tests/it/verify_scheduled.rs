@@ -116,3 +116,57 @@ async fn a_bumped_sensor_is_caught_by_a_scheduled_check() {
     tokio::time::resume();
     daemon.stop().await;
 }
+
+/// A bracket creeping at 0.004 mm/h along the flange's z, checked every hour for a day: no
+/// single check flags it (the last one sees 0.09 mm, about 3 of its std), the trend over the
+/// stored verifications does (the rate's std over 24 checks is under 0.001 mm/h).
+#[tokio::test]
+async fn a_creep_no_single_check_flags_is_flagged_by_the_trend() {
+    let cell = start_cell(3000.0, false).await;
+    let dir = tempfile::tempdir().unwrap();
+    let mut raw = config(&cell, dir.path(), RobotLink::Tcp);
+    raw.verify.every = Some("1h".into());
+    raw.verify.unattended = true;
+    let daemon = Daemon::start(raw).await;
+    let mut control = daemon.client().await;
+    let mut events = crate::daemon_harness::Events::subscribe(daemon.addr).await;
+    start_named(&mut control, QUICK).await;
+    assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
+    control.call(Command::Accept { force: true }).await.unwrap();
+    drop(events);
+
+    tokio::time::pause();
+    cell.mount.creep(&pose6([0.0, 0.0, 0.004, 0.0, 0.0, 0.0]));
+    let mut last_at = None;
+    let mut verdicts = Vec::new();
+    let mut last = None;
+    for _ in 0..24 {
+        tokio::time::advance(EVERY).await;
+        let (check, verify) = loop {
+            let (check, verify) = scheduled_check(&mut control, &daemon).await;
+            if Some(check.unix_s) != last_at || verify != last {
+                break (check, verify);
+            }
+            tokio::time::advance(Duration::from_secs(1)).await;
+        };
+        assert!(check.ran, "{check:?}");
+        last_at = Some(check.unix_s);
+        let v = verify.expect("a verify reply");
+        verdicts.push(v.test.as_ref().expect("a test").verdict);
+        last = Some(v);
+    }
+    assert!(
+        verdicts.iter().all(|v| *v == DriftVerdict::Ok),
+        "a single check flagged it: {verdicts:?}"
+    );
+    let trend = last.and_then(|v| v.trend).expect("a trend");
+    assert!(trend.verifications >= 20, "{trend:?}");
+    assert_eq!(trend.creeping, vec!["z".to_string()], "{trend:?}");
+    let per_day = 0.004 * 24.0;
+    assert!(
+        (trend.rate_per_day[2] - per_day).abs() < 4.0 * trend.rate_std_per_day[2],
+        "{trend:?}"
+    );
+    tokio::time::resume();
+    daemon.stop().await;
+}

@@ -95,6 +95,8 @@ pub struct Engine<R, S> {
     own_motion: Option<Outstanding>,
     /// The key figures the job state shows (`daemon::job`), kept as they happen.
     outcomes: Outcomes,
+    /// The time stored verifications carry.
+    clock: scheduled::Clock,
 }
 
 /// How often the engine's loop proves it is alive, ms.
@@ -144,6 +146,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             active_calibration: None,
             own_motion: None,
             outcomes: Outcomes::default(),
+            clock: scheduled::Clock::start(),
         };
         // Nothing writes yet: what a killed writer left half-written is nobody's now.
         match super::atomic::remove_stale_temporaries(store.root()) {

@@ -11,6 +11,28 @@ use crate::devices::robot::RobotController;
 use crate::devices::sensor::LineSensor;
 use tokio::time::{sleep_until, Instant};
 
+/// Unix time as the daemon reckons it: the wall clock at its start plus tokio's monotonic
+/// time since (a step of the wall clock does not reorder the verifications; paused-time
+/// tests move it with the scheduled checks).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Clock {
+    start_unix_ms: u64,
+    start: Instant,
+}
+
+impl Clock {
+    pub(super) fn start() -> Self {
+        Clock {
+            start_unix_ms: (now_unix_s() * 1000.0) as u64,
+            start: Instant::now(),
+        }
+    }
+
+    pub(super) fn unix_ms(&self) -> u64 {
+        self.start_unix_ms + self.start.elapsed().as_millis() as u64
+    }
+}
+
 /// When the next scheduled check is due (tokio time, so paused-time tests drive it).
 pub(super) struct Due {
     schedule: VerifySchedule,

@@ -11,6 +11,7 @@ use super::motion::Outstanding;
 use super::{race, Devices, Engine, Passive, Raced};
 use crate::core::data::{CalibrationData, Sample};
 use crate::core::robot::{KinParam, RobotModel};
+use crate::core::verify::trend::{trend, Trend};
 use crate::core::verify::{
     covariance_from_std, fit_change_fixed_jig, fit_scp, judge, judge_change, Baseline,
     CalibratedCell, ChangeEstimate, Observation, SpreadCheck, VerifyTest,
@@ -84,8 +85,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Done(outcome) => {
                 let reply = match outcome {
                     Ok(measured) => {
-                        let v = verified(&self.settings, plan, measured);
-                        self.keep_verification(&v).await;
+                        let mut v = verified(&self.settings, plan, measured);
+                        v.trend = self.keep_verification(&v).await;
+                        if let Some(t) = v.trend.as_ref().filter(|t| !t.creeping.is_empty()) {
+                            tracing::warn!(
+                                calibration = %v.calibration,
+                                "verify: the trend over {} verifications flags a creep of {}",
+                                t.verifications,
+                                t.creeping.join(", ")
+                            );
+                        }
                         Ok(Reply::Verified(v))
                     }
                     Err(e) => Err(EngineError::Device(e.to_string())),
@@ -113,15 +122,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.publish(inbox);
     }
 
-    /// Stores the verification in the state directory (`daemon::verifications`); a failure
-    /// is logged, the reply goes out anyway.
-    async fn keep_verification(&self, v: &Verified) {
+    /// Stores the verification in the state directory (`daemon::verifications`) and returns
+    /// the trend over this calibration's stored verifications; a failure is logged, the reply
+    /// goes out anyway.
+    async fn keep_verification(&self, v: &Verified) -> Option<Trend> {
+        let unix_ms = self.clock.unix_ms();
         let record = VerificationRecord {
             format: VerificationRecord::FORMAT.into(),
             calibration: v.calibration.clone(),
-            unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
+            unix_s: unix_ms / 1000,
+            unix_ms: Some(unix_ms),
             poses: v.poses,
             max_deviation_mm: v.max_deviation_mm,
             threshold_mm: v.threshold_mm,
@@ -130,14 +140,24 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             // No sensor link reports a temperature yet.
             sensor_temperature_c: None,
         };
+        let rate = self.settings.verify.false_alarm_rate;
         let saved = self
             .persist
             .write(move |store| {
-                verifications::save(store.root(), &record).map_err(StoreError::from)
+                verifications::save(store.root(), &record).map_err(StoreError::from)?;
+                let all = verifications::load_all(store.root());
+                Ok(trend(
+                    &verifications::trend_points(&all, &record.calibration),
+                    rate,
+                ))
             })
             .await;
-        if let Err(e) = saved {
-            tracing::warn!("verify: the verification was not stored: {e}");
+        match saved {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::warn!("verify: the verification was not stored: {e}");
+                None
+            }
         }
     }
 
@@ -287,6 +307,7 @@ fn verified(settings: &Settings, plan: VerifyPlan, measured: Measured) -> Verifi
         verdict,
         test,
         test_error,
+        trend: None,
     }
 }
 
