@@ -11,6 +11,7 @@ use super::motion::Outstanding;
 use super::{race, Devices, Engine, Passive, Raced};
 use crate::core::data::{CalibrationData, Sample};
 use crate::core::robot::{KinParam, RobotModel};
+use crate::core::verify::trend::{trend, Trend};
 use crate::core::verify::{
     covariance_from_std, fit_change_fixed_jig, fit_scp, judge, judge_change, Baseline,
     CalibratedCell, ChangeEstimate, Observation, SpreadCheck, VerifyTest,
@@ -84,8 +85,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Done(outcome) => {
                 let reply = match outcome {
                     Ok(measured) => {
-                        let v = verified(&self.settings, plan, measured);
-                        self.keep_verification(&v).await;
+                        let mut v = verified(&self.settings, plan, measured);
+                        v.trend = self.keep_verification(&v).await;
+                        if let Some(t) = v.trend.as_ref().filter(|t| !t.creeping.is_empty()) {
+                            tracing::warn!(
+                                calibration = %v.calibration,
+                                "verify: the trend over {} verifications flags a creep of {}",
+                                t.verifications,
+                                t.creeping.join(", ")
+                            );
+                        }
                         Ok(Reply::Verified(v))
                     }
                     Err(e) => Err(EngineError::Device(e.to_string())),
@@ -113,15 +122,16 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.publish(inbox);
     }
 
-    /// Stores the verification in the state directory (`daemon::verifications`); a failure
-    /// is logged, the reply goes out anyway.
-    async fn keep_verification(&self, v: &Verified) {
+    /// Stores the verification in the state directory (`daemon::verifications`) and returns
+    /// the trend over this calibration's stored verifications; a failure is logged, the reply
+    /// goes out anyway.
+    async fn keep_verification(&self, v: &Verified) -> Option<Trend> {
+        let unix_ms = self.clock.unix_ms();
         let record = VerificationRecord {
             format: VerificationRecord::FORMAT.into(),
             calibration: v.calibration.clone(),
-            unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
+            unix_s: unix_ms / 1000,
+            unix_ms: Some(unix_ms),
             poses: v.poses,
             max_deviation_mm: v.max_deviation_mm,
             threshold_mm: v.threshold_mm,
@@ -130,14 +140,24 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             // No sensor link reports a temperature yet.
             sensor_temperature_c: None,
         };
+        let rate = self.settings.verify.false_alarm_rate;
         let saved = self
             .persist
             .write(move |store| {
-                verifications::save(store.root(), &record).map_err(StoreError::from)
+                verifications::save(store.root(), &record).map_err(StoreError::from)?;
+                let all = verifications::load_all(store.root());
+                Ok(trend(
+                    &verifications::trend_points(&all, &record.calibration),
+                    rate,
+                ))
             })
             .await;
-        if let Err(e) = saved {
-            tracing::warn!("verify: the verification was not stored: {e}");
+        match saved {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::warn!("verify: the verification was not stored: {e}");
+                None
+            }
         }
     }
 
@@ -280,12 +300,14 @@ fn verified(settings: &Settings, plan: VerifyPlan, measured: Measured) -> Verifi
     };
     Verified {
         calibration: plan.calibration,
-        poses: plan.poses.len(),
+        poses: measured.observations.len(),
+        skipped: measured.skipped.clone(),
         max_deviation_mm: spread,
         threshold_mm: criteria.max_verify_deviation_mm,
         verdict,
         test,
         test_error,
+        trend: None,
     }
 }
 
@@ -300,9 +322,31 @@ fn judge_measured(
         threshold_mm: settings.acceptance.max_verify_deviation_mm,
     };
     let new = || fit_scp(&plan.cell, &measured.observations).map_err(|e| e.to_string());
+    // The reference at the poses measured (a pose left out leaves its reference out too, so
+    // that what the SCP-only model leaves still cancels).
+    let measured_poses: Vec<Vec<f64>> = measured
+        .observations
+        .iter()
+        .map(|o| o.joints_rad.iter().map(|v| v.to_degrees()).collect())
+        .collect();
+    let at_measured = |reference: &[Observation]| -> Vec<Observation> {
+        reference
+            .iter()
+            .filter(|r| {
+                measured_poses.iter().any(|q| {
+                    q.len() == r.joints_rad.len()
+                        && q.iter()
+                            .zip(&r.joints_rad)
+                            .all(|(a, b)| (a - b.to_degrees()).abs() <= SAME_POSE_DEG)
+                })
+            })
+            .cloned()
+            .collect()
+    };
     let (new, baseline) = match &plan.baseline {
         BaselineSource::FixedJig { reference, prior } => {
-            let fit = fit_change_fixed_jig(&plan.cell, prior, reference, &measured.observations)
+            let reference = at_measured(reference);
+            let fit = fit_change_fixed_jig(&plan.cell, prior, &reference, &measured.observations)
                 .map_err(|e| e.to_string())?;
             let change = ChangeEstimate::of_fixed_jig(&fit, &plan.cell.t_flange_sensor);
             return judge_change(&change, Some(spread), &settings.verify)
@@ -311,7 +355,8 @@ fn judge_measured(
         BaselineSource::Reference(obs) => (
             new()?,
             Baseline::Reference(
-                fit_scp(&plan.cell, obs).map_err(|e| format!("the reference samples: {e}"))?,
+                fit_scp(&plan.cell, &at_measured(obs))
+                    .map_err(|e| format!("the reference samples: {e}"))?,
             ),
         ),
         BaselineSource::Prior(cov) => (
@@ -371,6 +416,8 @@ enum VerifyError {
 /// What verify measured: the samples, and the spread of the jig origin in the base frame.
 struct Measured {
     observations: Vec<Observation>,
+    /// The poses left out (every reading refused by the gate), why, one line each.
+    skipped: Vec<String>,
     /// Largest distance of the jig origin from its mean over the poses, mm.
     max_deviation_mm: f64,
 }
@@ -387,12 +434,28 @@ async fn verify_job<R: RobotController, S: LineSensor>(
     let t_flange_sensor = cell.t_flange_sensor.to_isometry();
     let mut origins = Vec::new();
     let mut observations = Vec::new();
-    for q in poses {
+    let mut skipped = Vec::new();
+    for (k, q) in poses.iter().enumerate() {
         health.robot_ready(devices.robot.state().await)?;
         let joints = move_to_pose(devices, health, settings, own, q).await?;
-        let reading = read_five_points(devices, health, settings).await?;
-        let (pose, labelled) =
-            gate(settings, &reading.points).map_err(|e| VerifyError::Refused(e.to_string()))?;
+        // Retaken as the campaign retakes a pose, then left out (the test needs two poses).
+        let mut refusal = String::new();
+        let mut gated = None;
+        for _ in 0..=settings.campaign.retakes {
+            let reading = read_five_points(devices, health, settings).await?;
+            match gate(settings, &reading.points) {
+                Ok(g) => {
+                    gated = Some(g);
+                    break;
+                }
+                Err(e) => refusal = e.to_string(),
+            }
+        }
+        let Some((pose, labelled)) = gated else {
+            tracing::warn!(pose = k + 1, "verify: pose left out: {refusal}");
+            skipped.push(format!("pose {}: {refusal}", k + 1));
+            continue;
+        };
         let radians: Vec<f64> = joints.iter().map(|v| v.to_radians()).collect();
         let t_base_flange = cell
             .robot
@@ -408,8 +471,17 @@ async fn verify_job<R: RobotController, S: LineSensor>(
             points: labelled,
         });
     }
+    if observations.len() < 2 {
+        return Err(VerifyError::Refused(format!(
+            "verify measured {} of {} poses, at least 2 are needed: {}",
+            observations.len(),
+            poses.len(),
+            skipped.join("; ")
+        )));
+    }
     let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
     Ok(Measured {
+        skipped,
         observations,
         max_deviation_mm: origins
             .iter()
