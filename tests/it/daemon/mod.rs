@@ -11,3 +11,5 @@ pub mod sensor_drop;
 pub mod start_up;
 pub mod stuck_motion;
 pub mod systemd;
+pub mod mock_follow;
+pub mod motion_safety_protocols;

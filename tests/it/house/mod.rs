@@ -8,3 +8,4 @@ pub mod man_and_version;
 pub mod mock_cell_doc;
 pub mod msrv;
 pub mod walkthrough;
+pub mod mock_cell_config_doc;

@@ -2,3 +2,7 @@
 
 pub mod modbus;
 pub mod modbus_python;
+#[cfg(feature = "opcua")]
+pub mod opcua;
+#[cfg(feature = "opcua")]
+pub mod opcua_python;

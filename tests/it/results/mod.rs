@@ -5,3 +5,4 @@ pub mod dataset_doc;
 pub mod export;
 pub mod solve_report_doc;
 pub mod verify;
+pub mod verify_scheduled;

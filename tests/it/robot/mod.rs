@@ -7,3 +7,4 @@ pub mod robot_link;
 pub mod simple_message;
 pub mod simple_message_doc;
 pub mod simple_message_faults;
+pub mod guard_links;

@@ -8,3 +8,4 @@ pub mod sensor_doc;
 pub mod sensor_extraction;
 pub mod sensor_link;
 pub mod sensor_protocol;
+pub mod profile_background_piece;

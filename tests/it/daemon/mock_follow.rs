@@ -9,7 +9,7 @@
 //! - A campaign driven by the daemon against the controller, with a separate `scpcal
 //!   mock-cell --sensor-only --follow` process as its only sensor, finds the cell's SCP.
 
-use super::daemon_harness::{result_sensor, scpcal_bin, Daemon, PATIENCE};
+use crate::harness::{result_sensor, scpcal_bin, Daemon, PATIENCE};
 use scpcal::core::sim::SimCell;
 use scpcal::daemon::api::{Command, Event, Phase};
 use scpcal::daemon::operator::OperatorConfig;

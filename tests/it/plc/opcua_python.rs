@@ -10,9 +10,9 @@
 //! Skipped, with the reason printed, when the module is absent, unless
 //! `SCPCAL_REQUIRE_ASYNCUA` is set (`.ci/run` installs it and sets that).
 
-use crate::daemon_harness::{config, start_cell, RobotLink};
-use crate::modbus_python::control_port;
-use crate::opcua::{OpcuaDaemon, PASSWORD, USER};
+use crate::harness::{config, start_cell, RobotLink};
+use crate::plc::modbus_python::control_port;
+use crate::plc::opcua::{OpcuaDaemon, PASSWORD, USER};
 use scpcal::daemon::plc::opcua::settings::AnonymousAccess;
 use scpcal::daemon::store::Store;
 use std::sync::Arc;

@@ -9,7 +9,7 @@
 //! share it). The mock robot's motion runs on the wall clock: its moves (milliseconds at
 //! 3000 deg/s) end well within the settle deadline the paused clock runs through.
 
-use crate::daemon_harness::{config, drive, start_cell, start_named, Daemon, End, RobotLink, QUICK};
+use crate::harness::{config, drive, start_cell, start_named, Daemon, End, RobotLink, QUICK};
 use scpcal::core::verify::{pose6, DriftVerdict};
 use scpcal::daemon::api::{Command, ScheduledCheck, Verified};
 use scpcal::daemon::operator::protocol::StreamLine;
@@ -82,7 +82,7 @@ async fn a_bumped_sensor_is_caught_by_a_scheduled_check() {
     raw.verify.unattended = true;
     let daemon = Daemon::start(raw).await;
     let mut control = daemon.client().await;
-    let mut events = crate::daemon_harness::Events::subscribe(daemon.addr).await;
+    let mut events = crate::harness::Events::subscribe(daemon.addr).await;
     start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     control.call(Command::Accept { force: true }).await.unwrap();
@@ -129,7 +129,7 @@ async fn a_creep_no_single_check_flags_is_flagged_by_the_trend() {
     raw.verify.unattended = true;
     let daemon = Daemon::start(raw).await;
     let mut control = daemon.client().await;
-    let mut events = crate::daemon_harness::Events::subscribe(daemon.addr).await;
+    let mut events = crate::harness::Events::subscribe(daemon.addr).await;
     start_named(&mut control, QUICK).await;
     assert_eq!(drive(&mut events, &mut control, &cell).await, End::Decision);
     control.call(Command::Accept { force: true }).await.unwrap();

@@ -5,7 +5,7 @@
 //! (`opcua_python.rs` runs a whole campaign with an independent client, asyncua;
 //! `plc_faults.rs` drops the connection mid-campaign.)
 
-use crate::daemon_harness::{config, start_cell, until, RobotLink, PATIENCE};
+use crate::harness::{config, start_cell, until, RobotLink, PATIENCE};
 use scpcal::daemon::api::{Command, Phase, Status};
 use scpcal::daemon::config::{RawConfig, Settings};
 use scpcal::daemon::operator::OperatorClient;

@@ -7,7 +7,7 @@
 //!   taken as the answer (the MOVE it arrived for is unconfirmed, not accepted, and never
 //!   sent again).
 
-use super::ur_link::{link_config, rig};
+use crate::ur::ur_link::{link_config, rig};
 use bytes::BytesMut;
 use scpcal::devices::robot::config::{Backoff, ClientSettings, Settle};
 use scpcal::devices::robot::simple_message::frame::{CommType, ReplyCode, MAX_JOINTS};
