@@ -5,3 +5,4 @@ pub mod gocator_decoders;
 pub mod gocator_doc;
 pub mod gocator_frame;
 pub mod gocator_link;
+pub mod gocator_sdk;

@@ -8,6 +8,7 @@ pub mod ml_coverage;
 pub mod ml_validation;
 pub mod ml_vs_seed;
 pub mod plan;
+pub mod plan_daemon;
 pub mod plan_default_poses;
 pub mod solve_cli;
 pub mod visibility;
