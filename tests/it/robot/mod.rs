@@ -2,6 +2,7 @@
 //! mock controllers over real sockets, and their documents.
 
 pub mod guard_defects;
+pub mod hostile_robot;
 pub mod robot_doc;
 pub mod robot_link;
 pub mod simple_message;
