@@ -56,7 +56,8 @@
 //!   [`devices::backoff`]: the one reconnection schedule.
 //!   - [`devices::robot::guard`]: `Guarded<W: RobotWire>`, the robot contract written once
 //!     (limits, readiness, settling, STOP policy, backoff, link statistics) in front of every
-//!     protocol's wire.
+//!     protocol's wire; [`devices::robot::settings`]: the validated settings every link
+//!     shares, below the protocols and `config.rs`.
 //!   - [`devices::robot::line`]: the line protocol (`protocol/robot.md`).
 //!   - [`devices::robot::simple_message`]: ROS-Industrial simple_message to the ABB, Fanuc,
 //!     Motoman and Stäubli server programs (`protocol/simple-message.md`).
@@ -79,7 +80,9 @@
 //!   Universal Robots controller's RTDE server and script sink; [`mock::kuka`]: a KUKA
 //!   controller running the shipped KRL programs, behind EthernetKRL or KUKAVARPROXY; `mock::genicam`: aravis's
 //!   GigE Vision device emulator as a 3D profiler, feature `genicam`; [`mock::gocator`]: an
-//!   LMI Gocator's control, data and health channels).
+//!   LMI Gocator's control, data and health channels; [`mock::follow`]: a robot this process
+//!   does not drive, followed read-only through the daemon's own wire, for `mock-cell
+//!   --sensor-only --follow`).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service;
 //!   `daemon::job`, the job state machine every interface shows (derived from the engine's
 //!   status); `daemon::plc::modbus`, the cell PLC's Modbus TCP register map

@@ -77,12 +77,14 @@ impl Protocol {
     }
 
     /// How much above the cap a speed the mock reads back may be: ABB and Motoman carry a
-    /// segment time, and the mock recovers the speed from it over a distance it measures
-    /// itself (f32 joints on both sides), which rounds; every other wire carries the speed
-    /// (or the register) itself and is held to the cap exactly.
+    /// segment time, and the mock recovers the speed from it over the distance it measures
+    /// itself, from its own f64 position where the host measured from an f32 reading (up to
+    /// ~3e-5 deg apart; a segment is at least 50 ms, so only moves of 50 deg and more run at
+    /// the commanded speed: 1e-6 relative); every other wire carries the speed (or the
+    /// register) itself and is held to the cap exactly.
     fn speed_slack(self, cap: f64) -> f64 {
         match self {
-            Protocol::SimpleMessage(Profile::Abb | Profile::Motoman) => cap * 1e-6,
+            Protocol::SimpleMessage(Profile::Abb | Profile::Motoman) => cap * 1e-5,
             _ => 0.0,
         }
     }
@@ -202,6 +204,13 @@ fn case(protocol: Protocol) -> impl Strategy<Value = (MotionLimits, Vec<Step>)> 
                             _ => lo + w * f,
                         })
                         .collect();
+                    // Well inside (a quarter of the range from either edge): the wire's
+                    // rounding cannot take it out, so only the state can forbid the move.
+                    let interior: Vec<f64> = joints
+                        .iter()
+                        .zip(&bounds)
+                        .map(|((f, _), (lo, w))| lo + w * (0.25 + 0.5 * f))
+                        .collect();
                     let target = |joints_deg: Vec<f64>| MoveTarget {
                         joints_deg,
                         speed_pct: speed_pct(speed),
@@ -227,7 +236,7 @@ fn case(protocol: Protocol) -> impl Strategy<Value = (MotionLimits, Vec<Step>)> 
                                 Blocker::AlreadyMoving,
                             ][usize::from(joints[0].1) % 4],
                             target: MoveTarget {
-                                joints_deg: inside,
+                                joints_deg: interior,
                                 speed_pct: cap * 0.9,
                             },
                         },

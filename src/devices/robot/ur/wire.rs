@@ -2,9 +2,10 @@
 //! robot; [`UrClient`] is that wire behind the guard.
 //!
 //! What this wire owns (limits, readiness, settling, STOP policy and backoff are the guard's):
-//! - State: one RTDE session (`host:rtde_port`) negotiates protocol version 2, reads the
-//!   controller version, sets up the output recipe of [`OUTPUT_VARIABLES`] at `frequency_hz`
-//!   and starts the stream; a reader task keeps the newest package. A reading waits for a
+//! - State (`wire/rtde_session.rs`): one RTDE session (`host:rtde_port`) negotiates protocol
+//!   version 2, reads the controller version, sets up the output recipe of
+//!   [`OUTPUT_VARIABLES`](super::state::OUTPUT_VARIABLES) at `frequency_hz` and starts the
+//!   stream; a reader task keeps the newest package. A reading waits for a
 //!   package that arrived after the read began (at most `request_timeout`), so a silent stream
 //!   is a timeout, never stale data.
 //! - Moves: one `def scpcal_move(): movej(...) end` program per move on a fresh connection to
