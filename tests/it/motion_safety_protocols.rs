@@ -167,7 +167,7 @@ fn case(protocol: Protocol) -> impl Strategy<Value = (MotionLimits, Vec<Step>)> 
                 max_speed_pct: cap,
             };
             let speed_pct = |s: f64| {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     s
                 } else if s > 100.0 {
                     cap + (s - 100.0)
