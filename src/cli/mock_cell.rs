@@ -1,14 +1,14 @@
 //! `scpcal mock-cell`: a simulated cell on real sockets, with a control port
 //! (`protocol/mock-cell.md`) to move the jig, script faults and read the ground truth.
 
+pub use super::mock_cell_control::{control_command, control_command_with, CellPeers};
 use super::{EXIT_CONFIG, EXIT_FAILURE};
-use crate::core::jig::StringId;
 use crate::daemon::config::{RawConfig, Settings};
+use crate::devices::robot::kuka::{KukaEkiLink, KukaKvpLink};
 use crate::devices::robot::{LinkConfig, UrLinkConfig};
 use crate::mock::cell::{MockCell, MockCellConfig, MockCellEndpoints, RobotProtocol};
 use std::io::Write;
 use std::path::PathBuf;
-use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 
 #[derive(Debug, clap::Args)]
 pub struct MockCellArgs {
@@ -31,8 +31,9 @@ pub struct MockCellArgs {
     #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:0")]
     pub control: String,
     /// Also serve this controller program's protocol (the line protocol is always served):
-    /// a vendor's ROS-Industrial simple_message server, or `ur` (a Universal Robots
-    /// controller: RTDE and the secondary interface, `protocol/ur.md`), all moving the same
+    /// a vendor's ROS-Industrial simple_message server, `ur` (a Universal Robots controller:
+    /// RTDE and the secondary interface, `protocol/ur.md`), or `kuka-eki` / `kuka-kvp` (a KUKA
+    /// KR C4 running the shipped KRL program, `protocol/kuka.md`), all moving the same
     /// simulated arm.
     #[arg(long, value_enum)]
     pub robot_protocol: Option<RobotProtocol>,
@@ -126,16 +127,61 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
             endpoints["robot_motion"] = motion.to_string().into();
             endpoints["robot_state"] = state.to_string().into();
         }
-        // Kept for as long as the cell runs.
-        let mut ur_ports = None;
+        // Kept for as long as the cell runs: the robot peer and the link that reaches it.
+        let mut robot_link = None;
+        let mut peers = CellPeers::default();
         let _ur_server = match config.robot_protocol {
             RobotProtocol::Ur => {
                 let ur = crate::mock::ur::MockUr::new(cell.robot.clone(), Default::default());
                 let server = ur.serve().await.map_err(|e| start(&e))?;
                 endpoints["ur_rtde"] = server.rtde_addr().to_string().into();
                 endpoints["ur_script"] = server.script_addr().to_string().into();
-                ur_ports = Some((server.rtde_addr().port(), server.script_addr().port()));
+                robot_link = Some(LinkConfig::Ur(UrLinkConfig {
+                    rtde_port: server.rtde_addr().port(),
+                    script_port: server.script_addr().port(),
+                    // The simulated arm's maximum, so the campaign's percentages mean the same.
+                    max_joint_speed_deg_s: config.max_joint_speed_deg_s,
+                    max_joint_accel_deg_s2: (20.0 * config.max_joint_speed_deg_s).min(100_000.0),
+                    ..UrLinkConfig::new(server.rtde_addr().ip().to_string())
+                }));
                 Some((ur, server))
+            }
+            _ => None,
+        };
+        // Kept for as long as the cell runs.
+        let _kuka_server = match config.robot_protocol {
+            RobotProtocol::KukaEki | RobotProtocol::KukaKvp => {
+                let host = cell.robot_addr().ip().to_string();
+                let kuka = crate::mock::kuka::MockKuka::new(cell.robot.clone(), Default::default());
+                let (addr, server): (std::net::SocketAddr, Box<dyn Send>) =
+                    if config.robot_protocol == RobotProtocol::KukaEki {
+                        let s = kuka
+                            .serve_eki_on(&format!("{host}:0"))
+                            .await
+                            .map_err(|e| start(&e))?;
+                        (s.addr(), Box::new(s))
+                    } else {
+                        let s = kuka
+                            .serve_kvp_on(&format!("{host}:0"))
+                            .await
+                            .map_err(|e| start(&e))?;
+                        (s.addr(), Box::new(s))
+                    };
+                robot_link = Some(if config.robot_protocol == RobotProtocol::KukaEki {
+                    endpoints["kuka_eki"] = addr.to_string().into();
+                    LinkConfig::KukaEki(KukaEkiLink {
+                        port: addr.port(),
+                        ..KukaEkiLink::new(host)
+                    })
+                } else {
+                    endpoints["kuka_kvp"] = addr.to_string().into();
+                    LinkConfig::KukaKvp(KukaKvpLink {
+                        port: addr.port(),
+                        ..KukaKvpLink::new(host)
+                    })
+                });
+                peers.kuka = Some(kuka);
+                Some(server)
             }
             _ => None,
         };
@@ -156,6 +202,7 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
                     &mut link,
                 );
                 sensor_link = Some(link);
+                peers.gocator = Some(g.faults());
                 Some(g)
             }
             _ => None,
@@ -164,7 +211,7 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
             let text = serve_config(
                 &cell,
                 &config,
-                ur_ports,
+                robot_link.clone(),
                 &args.state_dir,
                 sensor_link.as_ref(),
             )
@@ -186,7 +233,11 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
                 _ = tokio::signal::ctrl_c() => break,
                 accepted = control.accept() => {
                     if let Ok((stream, _)) = accepted {
-                        tokio::spawn(control_connection(stream, cell.clone()));
+                        tokio::spawn(super::mock_cell_control::control_connection(
+                            stream,
+                            cell.clone(),
+                            peers.clone(),
+                        ));
                     }
                 }
             }
@@ -199,26 +250,20 @@ pub fn run(args: &MockCellArgs, out: &mut dyn Write) -> Result<(), MockCellCliEr
 const EXAMPLE_CONFIG: &str = include_str!("../../config/scpcal.toml");
 
 /// The daemon configuration for this cell: the example configuration with the robot and
-/// sensor links at the cell's endpoints, the cell's world as `[sim]` and `state_dir` (made
+/// sensor links at the cell's endpoints (the robot at `robot_link` where a peer other than the
+/// cell's own servers serves it: UR, KUKA), the cell's world as `[sim]` and `state_dir` (made
 /// absolute). Checked as `serve` checks it before it is returned.
 pub fn serve_config(
     cell: &MockCell,
     config: &MockCellConfig,
-    ur_ports: Option<(u16, u16)>,
+    robot_link: Option<LinkConfig>,
     state_dir: &std::path::Path,
     gocator_link: Option<&crate::devices::sensor::SensorLinkConfig>,
 ) -> Result<String, String> {
     let mut raw: RawConfig = toml::from_str(EXAMPLE_CONFIG).map_err(|e| e.to_string())?;
-    raw.links.robot.link = match (cell.simple_message_link(), ur_ports) {
+    raw.links.robot.link = match (cell.simple_message_link(), robot_link) {
         (Some(link), _) => LinkConfig::SimpleMessage(link),
-        (None, Some((rtde_port, script_port))) => LinkConfig::Ur(UrLinkConfig {
-            rtde_port,
-            script_port,
-            // The simulated arm's maximum, so the campaign's percentages mean the same.
-            max_joint_speed_deg_s: config.max_joint_speed_deg_s,
-            max_joint_accel_deg_s2: (20.0 * config.max_joint_speed_deg_s).min(100_000.0),
-            ..UrLinkConfig::new(cell.robot_addr().ip().to_string())
-        }),
+        (None, Some(link)) => link,
         (None, None) => LinkConfig::Tcp {
             address: cell.robot_addr().to_string(),
         },
@@ -246,130 +291,4 @@ pub fn serve_config(
          # Units: millimetres and degrees. Poses use the convention \"trans-rz-ry-rx\":\n\
          # T = Trans(x, y, z) · Rz(rz) · Ry(ry) · Rx(rx).\n\n{body}"
     ))
-}
-
-/// Longest control line; longer ones close the connection.
-const MAX_CONTROL_LINE: u64 = 1024;
-
-async fn control_connection(stream: tokio::net::TcpStream, cell: std::sync::Arc<MockCell>) {
-    let (read, mut write) = stream.into_split();
-    let mut lines = BufReader::new(read);
-    loop {
-        let mut line = Vec::new();
-        let mut limited = (&mut lines).take(MAX_CONTROL_LINE);
-        match limited.read_until(b'\n', &mut line).await {
-            Ok(0) | Err(_) => return,
-            Ok(_) if !line.ends_with(b"\n") && line.len() as u64 >= MAX_CONTROL_LINE => {
-                let _ = write.write_all(b"err line too long\n").await;
-                return;
-            }
-            Ok(_) => {}
-        }
-        let reply = control_command(&String::from_utf8_lossy(&line), &cell);
-        if write
-            .write_all(format!("{reply}\n").as_bytes())
-            .await
-            .is_err()
-        {
-            return;
-        }
-    }
-}
-
-/// Six finite numbers, as a pose's components (mm, degrees).
-fn six_numbers(words: &[&str]) -> Option<crate::core::pose::Pose6> {
-    let v: Vec<f64> = words
-        .iter()
-        .map(|w| w.parse::<f64>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<_>>()?;
-    let c: [f64; 6] = v.try_into().ok()?;
-    Some(crate::core::verify::pose6(c))
-}
-
-/// One control command (see `protocol/mock-cell.md`); the reply line without its newline.
-pub fn control_command(line: &str, cell: &MockCell) -> String {
-    let words: Vec<&str> = line.split_whitespace().collect();
-    let on_off = |w: Option<&&str>| match w.copied() {
-        Some("on") => Some(true),
-        Some("off") => Some(false),
-        _ => None,
-    };
-    let placement = |p: usize| format!("placement {p} {}", cell.world.truth.placements[p].name);
-    match words.as_slice() {
-        [] => "err empty command".into(),
-        ["truth"] => match serde_json::to_string(&cell.truth()) {
-            Ok(t) => format!("ok {t}"),
-            Err(e) => format!("err {e}"),
-        },
-        ["placement"] => format!("ok {}", placement(cell.placement())),
-        ["next-placement"] => match cell.next_placement() {
-            Some(p) => format!("ok {}", placement(p)),
-            None => "err the jig is at the last placement".into(),
-        },
-        ["first-placement"] => {
-            cell.move_jig_to(0);
-            format!("ok {}", placement(0))
-        }
-        ["joints"] => format!("ok {:?}", cell.robot.actual_joints_deg()),
-        ["estop", w] | ["servo", w] | ["robot-silent", w] | ["never-settle", w] | ["sensor-silent", w] => {
-            let Some(v) = on_off(Some(w)) else {
-                return format!("err `{}` takes on or off", words[0]);
-            };
-            match words[0] {
-                "estop" => cell.robot.with_state(|s| s.estop = v),
-                "servo" => cell.robot.with_state(|s| s.servo_on = v),
-                "robot-silent" => cell.robot.faults(|f| f.silent = v),
-                "never-settle" => cell.robot.faults(|f| f.never_settle = v),
-                _ => cell.sensor.faults().set_silent(v),
-            }
-            "ok".into()
-        }
-        ["fault", code] => match code.parse::<u32>() {
-            Ok(c) => {
-                cell.robot.with_state(|s| s.fault_code = c);
-                "ok".into()
-            }
-            Err(_) => "err fault takes a number (0 clears)".into(),
-        },
-        ["miss-triggers", n] => match n.parse::<u32>() {
-            Ok(n) => {
-                cell.sensor.faults().miss_triggers(n);
-                "ok".into()
-            }
-            Err(_) => "err miss-triggers takes a count".into(),
-        },
-        ["missing-string", s] => {
-            let id = if *s == "none" { None } else { StringId::from_key(s) };
-            if id.is_none() && *s != "none" {
-                return "err missing-string takes A, Bp, B, Cp, C or none".into();
-            }
-            cell.sensor.faults().missing_string(id);
-            "ok".into()
-        }
-        ["bump-sensor", rest @ ..] | ["creep-sensor", rest @ ..] => {
-            let Some(offset) = six_numbers(rest) else {
-                return format!(
-                    "err `{}` takes six numbers: DX DY DZ mm, DRX DRY DRZ degrees{}",
-                    words[0],
-                    if words[0] == "creep-sensor" { " (per hour)" } else { "" }
-                );
-            };
-            if words[0] == "bump-sensor" {
-                cell.mount.bump(&offset);
-            } else {
-                cell.mount.creep(&offset);
-            }
-            match serde_json::to_string(&cell.truth().sensor) {
-                Ok(t) => format!("ok sensor {t}"),
-                Err(e) => format!("err {e}"),
-            }
-        }
-        ["drop-links"] => {
-            cell.robot.drop_links();
-            cell.sensor.faults().drop_link();
-            "ok".into()
-        }
-        ["help"] => "ok truth placement next-placement first-placement joints estop|servo|robot-silent|never-settle|sensor-silent on|off fault N miss-triggers N missing-string ID|none bump-sensor|creep-sensor DX DY DZ DRX DRY DRZ drop-links".into(),
-        _ => format!("err unknown command `{}` (try help)", words[0]),
-    }
 }

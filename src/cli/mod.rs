@@ -15,6 +15,7 @@ pub mod docs;
 pub mod export;
 pub mod gocator_peer;
 pub mod mock_cell;
+pub mod mock_cell_control;
 pub mod plan;
 pub mod simulate;
 pub mod solve;

@@ -164,8 +164,10 @@ fn parse(format: ExportFormat, text: &str) -> Parsed {
             }
         }
         ExportFormat::Kuka => {
+            // `$config.dat`'s two lines of the tool: TOOL_DATA then TOOL_NAME.
             let lines = code_lines(text, ";");
-            assert_eq!(lines.len(), 1, "{text}");
+            assert_eq!(lines.len(), 2, "{text}");
+            assert!(lines[1].starts_with("TOOL_NAME[1,]=\""), "{text}");
             let inner = lines[0]
                 .strip_prefix("TOOL_DATA[1]={")
                 .and_then(|s| s.strip_suffix('}'))

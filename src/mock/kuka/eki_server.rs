@@ -1,78 +1,40 @@
 //! The EthernetKRL side of the mock: `ScpCal.xml`'s channel with `scpcal_eki.src` behind it.
 
+use super::accept::{self, MockKukaServer};
 use super::program::KrlCommand;
 use super::MockKuka;
 use crate::devices::robot::kuka::eki::{self, EkiCommand};
 use crate::devices::robot::kuka::xml::{Element, XmlStreamCodec};
 use futures::StreamExt;
 use std::io;
-use std::net::SocketAddr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
-use tokio::task::{JoinHandle, JoinSet};
 use tokio::time::{interval, Instant, MissedTickBehavior};
 use tokio_util::codec::FramedRead;
 
-/// The listening channel; dropping it closes the channel and its link.
-pub struct MockEkiServer {
-    addr: SocketAddr,
-    task: JoinHandle<()>,
-}
-
-impl MockEkiServer {
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
-    }
-}
-
-impl Drop for MockEkiServer {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
 impl MockKuka {
     /// Opens the channel on 127.0.0.1, a free port.
-    pub async fn serve_eki(&self) -> io::Result<MockEkiServer> {
+    pub async fn serve_eki(&self) -> io::Result<MockKukaServer> {
         self.serve_eki_on("127.0.0.1:0").await
     }
 
     /// Opens the channel on `address` (`host:port`, port 0 for a free one).
-    pub async fn serve_eki_on(&self, address: &str) -> io::Result<MockEkiServer> {
+    pub async fn serve_eki_on(&self, address: &str) -> io::Result<MockKukaServer> {
         let listener = TcpListener::bind(address).await?;
         let addr = listener.local_addr()?;
-        let kuka = self.clone();
-        let task = tokio::spawn(async move {
-            let busy = Arc::new(AtomicBool::new(false));
-            let mut links = JoinSet::new();
-            loop {
-                tokio::select! {
-                    accepted = listener.accept() => {
-                        let Ok((stream, _)) = accepted else { continue };
-                        let _ = stream.set_nodelay(true);
-                        kuka.lock().counters.connections += 1;
-                        let refused = kuka.robot.with_state(|s| {
-                            s.counters.connections += 1;
-                            s.script.refuse_links
-                        });
-                        // The channel is one connection: a second client is not served.
-                        if refused || busy.swap(true, Ordering::SeqCst) {
-                            drop(stream);
-                            continue;
-                        }
-                        let (kuka, busy) = (kuka.clone(), busy.clone());
-                        links.spawn(async move {
-                            serve_link(&kuka, stream).await;
-                            busy.store(false, Ordering::SeqCst);
-                        });
-                    }
-                    Some(_) = links.join_next(), if !links.is_empty() => {}
-                }
-            }
-        });
-        Ok(MockEkiServer { addr, task })
+        // The channel is one connection: a second client is not served.
+        Ok(accept::serve(
+            self.clone(),
+            listener,
+            addr,
+            accept::Path {
+                max_clients: 1,
+                tick: None,
+                serve: |kuka: MockKuka, stream: TcpStream| async move {
+                    serve_link(&kuka, stream).await
+                },
+            },
+        ))
     }
 }
 

@@ -1,6 +1,7 @@
 //! The KUKAVARPROXY side of the mock: the proxy on TCP and `scpcal_kvp.src` behind its
 //! globals.
 
+use super::accept::{self, MockKukaServer};
 use super::program::{KrlCommand, KVP_WATCHDOG_TICK};
 use super::MockKuka;
 use crate::devices::robot::kuka::krl_value::{format_real, KrlValue};
@@ -9,46 +10,23 @@ use crate::devices::robot::kuka::vars;
 use bytes::BytesMut;
 use futures::StreamExt;
 use std::io;
-use std::net::SocketAddr;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
-use tokio::task::{JoinHandle, JoinSet};
-use tokio::time::{interval, timeout, Instant, MissedTickBehavior};
+use tokio::time::{timeout, Instant};
 use tokio_util::codec::FramedRead;
 
 /// The proxy's client limit (`g_nMaxClients = 10` in `basMain.bas`).
 pub const MAX_CLIENTS: usize = 10;
 
-/// The listening proxy; dropping it closes it and every link (the program's watchdog stops
-/// with it).
-pub struct MockKvpServer {
-    addr: SocketAddr,
-    task: JoinHandle<()>,
-}
-
-impl MockKvpServer {
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
-    }
-}
-
-impl Drop for MockKvpServer {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
 impl MockKuka {
     /// Listens on 127.0.0.1, a free port.
-    pub async fn serve_kvp(&self) -> io::Result<MockKvpServer> {
+    pub async fn serve_kvp(&self) -> io::Result<MockKukaServer> {
         self.serve_kvp_on("127.0.0.1:0").await
     }
 
     /// Listens on `address` (`host:port`, port 0 for a free one).
-    pub async fn serve_kvp_on(&self, address: &str) -> io::Result<MockKvpServer> {
+    pub async fn serve_kvp_on(&self, address: &str) -> io::Result<MockKukaServer> {
         let listener = TcpListener::bind(address).await?;
         let addr = listener.local_addr()?;
         let kuka = self.clone();
@@ -60,38 +38,18 @@ impl MockKuka {
             side.program.ack = seq;
             side.program.done = seq;
         }
-        let task = tokio::spawn(async move {
-            let active = Arc::new(AtomicUsize::new(0));
-            let mut links = JoinSet::new();
-            let mut watchdog = interval(KVP_WATCHDOG_TICK);
-            watchdog.set_missed_tick_behavior(MissedTickBehavior::Delay);
-            loop {
-                tokio::select! {
-                    accepted = listener.accept() => {
-                        let Ok((stream, _)) = accepted else { continue };
-                        let _ = stream.set_nodelay(true);
-                        kuka.lock().counters.connections += 1;
-                        let refused = kuka.robot.with_state(|s| {
-                            s.counters.connections += 1;
-                            s.script.refuse_links
-                        });
-                        if refused || active.load(Ordering::SeqCst) >= MAX_CLIENTS {
-                            drop(stream);
-                            continue;
-                        }
-                        active.fetch_add(1, Ordering::SeqCst);
-                        let (kuka, active) = (kuka.clone(), active.clone());
-                        links.spawn(async move {
-                            serve_link(&kuka, stream).await;
-                            active.fetch_sub(1, Ordering::SeqCst);
-                        });
-                    }
-                    _ = watchdog.tick() => kuka.kvp_watch(),
-                    Some(_) = links.join_next(), if !links.is_empty() => {}
-                }
-            }
-        });
-        Ok(MockKvpServer { addr, task })
+        Ok(accept::serve(
+            kuka,
+            listener,
+            addr,
+            accept::Path {
+                max_clients: MAX_CLIENTS,
+                tick: Some((KVP_WATCHDOG_TICK, MockKuka::kvp_watch)),
+                serve: |kuka: MockKuka, stream: TcpStream| async move {
+                    serve_link(&kuka, stream).await
+                },
+            },
+        ))
     }
 }
 

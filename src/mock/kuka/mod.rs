@@ -29,13 +29,17 @@
 //! `ignore_stops`, `hold_next_move`, `drop_link_on` with "MOVE", "STOP" or "STATE") and the
 //! KUKA ones here: the mode (T1 caps the joint speed), the override.
 
+mod accept;
 mod eki_server;
 mod kvp_server;
 pub mod program;
 mod thread;
 
-pub use eki_server::MockEkiServer;
-pub use kvp_server::MockKvpServer;
+pub use accept::MockKukaServer;
+/// The EthernetKRL channel's server (one accept loop for both paths: [`accept`]).
+pub type MockEkiServer = MockKukaServer;
+/// The KUKAVARPROXY server.
+pub type MockKvpServer = MockKukaServer;
 pub use thread::{KukaPath, MockKukaThread};
 
 use super::robot::MockRobot;

@@ -15,11 +15,12 @@ use super::answer::{fault_name, move_answer, reading};
 use super::config::KukaEkiLink;
 use super::eki::{self, EkiCommand, PROGRAM_VERSION};
 use super::state::{KukaState, KUKA_AXES};
+use super::wire_common::{self, six_axes};
 use super::xml::{Element, XmlStreamCodec};
 use crate::devices::robot::config::ClientSettings;
 use crate::devices::robot::error::RobotError;
 use crate::devices::robot::guard::{Capabilities, MoveError, Reading, RobotWire, WireCounters};
-use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
+use crate::devices::robot::limits::{MotionLimits, MoveTarget};
 use crate::devices::robot::message::{as_sent, Identity, JOINT_DECIMALS};
 use crate::devices::robot::seam::SetupError;
 use futures::StreamExt;
@@ -28,7 +29,6 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::net::tcp::OwnedWriteHalf;
-use tokio::net::TcpStream;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use tokio::time::{timeout, timeout_at, Instant};
@@ -208,13 +208,7 @@ impl RobotWire for KukaEkiWire {
     }
 
     fn check_limits(&self, limits: &MotionLimits) -> Result<(), SetupError> {
-        if limits.axis_count() != KUKA_AXES {
-            return Err(SetupError::Limits(LimitError::LimitsShape {
-                min: limits.joint_min_deg.len(),
-                max: limits.joint_max_deg.len(),
-            }));
-        }
-        Ok(())
+        six_axes(limits)
     }
 
     fn is_connected(&self) -> bool {
@@ -224,24 +218,8 @@ impl RobotWire for KukaEkiWire {
     async fn connect(&mut self) -> Result<Identity, RobotError> {
         self.link = None;
         let address = self.link_config.address();
-        let stream = match timeout(self.connect_timeout, TcpStream::connect(&address)).await {
-            Ok(Ok(stream)) => stream,
-            Ok(Err(source)) => {
-                return Err(RobotError::Connect {
-                    endpoint: self.endpoint(),
-                    attempts: 1,
-                    source,
-                })
-            }
-            Err(_) => {
-                return Err(RobotError::Connect {
-                    endpoint: self.endpoint(),
-                    attempts: 1,
-                    source: std::io::Error::new(std::io::ErrorKind::TimedOut, "connect timed out"),
-                })
-            }
-        };
-        let _ = stream.set_nodelay(true);
+        let stream =
+            wire_common::connect(&address, self.connect_timeout, || self.endpoint()).await?;
         let (read, write) = stream.into_split();
         let (tx, feed) = watch::channel(Feed::Waiting);
         let reader = tokio::spawn(read_feed(

@@ -18,16 +18,17 @@ use super::krl_value::{axes_of, axis_aggregate, format_real, KrlValue, KrlValueE
 use super::kvp::{KvpAnswer, KvpClientCodec, KvpOp, KvpRequest};
 use super::state::{CommandResult, KukaMode, KukaState, KUKA_AXES};
 use super::vars;
+use super::wire_common::{self, six_axes};
 use crate::devices::robot::config::ClientSettings;
 use crate::devices::robot::error::RobotError;
 use crate::devices::robot::guard::{Capabilities, MoveError, Reading, RobotWire, WireCounters};
-use crate::devices::robot::limits::{LimitError, MotionLimits, MoveTarget};
+use crate::devices::robot::limits::{MotionLimits, MoveTarget};
 use crate::devices::robot::message::{as_sent, Identity, JOINT_DECIMALS};
 use crate::devices::robot::seam::SetupError;
 use futures::{SinkExt, StreamExt};
 use std::time::Duration;
 use tokio::net::TcpStream;
-use tokio::time::{sleep, timeout, timeout_at, Instant};
+use tokio::time::{sleep, timeout_at, Instant};
 use tokio_util::codec::Framed;
 
 /// Pause between polls of `SCP_STATE` while waiting for an answer (the program's loop looks
@@ -290,13 +291,7 @@ impl RobotWire for KukaKvpWire {
     }
 
     fn check_limits(&self, limits: &MotionLimits) -> Result<(), SetupError> {
-        if limits.axis_count() != KUKA_AXES {
-            return Err(SetupError::Limits(LimitError::LimitsShape {
-                min: limits.joint_min_deg.len(),
-                max: limits.joint_max_deg.len(),
-            }));
-        }
-        Ok(())
+        six_axes(limits)
     }
 
     fn is_connected(&self) -> bool {
@@ -306,22 +301,8 @@ impl RobotWire for KukaKvpWire {
     async fn connect(&mut self) -> Result<Identity, RobotError> {
         self.framed = None;
         let address = self.link_config.address();
-        let connect_error = |endpoint: String, source| RobotError::Connect {
-            endpoint,
-            attempts: 1,
-            source,
-        };
-        let stream = match timeout(self.connect_timeout, TcpStream::connect(&address)).await {
-            Ok(Ok(stream)) => stream,
-            Ok(Err(source)) => return Err(connect_error(self.endpoint(), source)),
-            Err(_) => {
-                return Err(connect_error(
-                    self.endpoint(),
-                    std::io::Error::new(std::io::ErrorKind::TimedOut, "connect timed out"),
-                ))
-            }
-        };
-        let _ = stream.set_nodelay(true);
+        let stream =
+            wire_common::connect(&address, self.connect_timeout, || self.endpoint()).await?;
         self.framed = Some(Framed::new(stream, KvpClientCodec));
         let outcome = async {
             let pong = self

@@ -24,6 +24,7 @@ pub mod kvp;
 pub mod kvp_wire;
 pub mod state;
 pub mod vars;
+mod wire_common;
 pub mod xml;
 
 pub use config::{KukaEkiLink, KukaKvpLink};
