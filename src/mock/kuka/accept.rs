@@ -32,12 +32,15 @@ impl Drop for MockKukaServer {
     }
 }
 
+/// Work a path does periodically while it runs (the KVP program's watchdog).
+pub(super) type PeriodicWork = fn(&MockKuka);
+
 /// What a path does besides serving its links.
 pub(super) struct Path<S> {
     /// Clients served at once; a further one is closed at once.
     pub max_clients: usize,
     /// Work done every period while the server runs.
-    pub tick: Option<(Duration, fn(&MockKuka))>,
+    pub tick: Option<(Duration, PeriodicWork)>,
     /// Serves one link until it ends.
     pub serve: S,
 }
