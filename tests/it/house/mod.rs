@@ -9,3 +9,4 @@ pub mod mock_cell_doc;
 pub mod msrv;
 pub mod walkthrough;
 pub mod mock_cell_config_doc;
+pub mod mock_cell_peers;

@@ -6,3 +6,4 @@ pub mod export;
 pub mod solve_report_doc;
 pub mod verify;
 pub mod verify_scheduled;
+pub mod export_kuka;
