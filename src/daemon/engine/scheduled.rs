@@ -58,7 +58,9 @@ impl Due {
         match self.schedule.wait(self.last.elapsed(), now_unix_s()) {
             // At least a second away from the last one, so a time of day just reached
             // does not fire twice.
-            Some(wait) => sleep_until(Instant::now() + wait.max(std::time::Duration::from_secs(1))).await,
+            Some(wait) => {
+                sleep_until(Instant::now() + wait.max(std::time::Duration::from_secs(1))).await
+            }
             None => std::future::pending().await,
         }
     }

@@ -22,8 +22,7 @@ use syn::visit::Visit;
 /// Cycles known and being removed elsewhere: (folder, its members in the cycle). Printed, not
 /// failed. Drop an entry when its cycle is gone (the test fails on an entry that no longer
 /// matches a cycle, so the list cannot go stale).
-const ALLOWED_CYCLES: &[(&str, &[&str])] = &[
-];
+const ALLOWED_CYCLES: &[(&str, &[&str])] = &[];
 
 type ModPath = Vec<String>;
 

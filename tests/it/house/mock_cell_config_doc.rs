@@ -5,7 +5,10 @@
 use scpcal::cli::mock_cell::follow_link;
 use scpcal::mock::cell::MockCellConfig;
 
-const DOC: &str = include_str!("../../protocol/mock-cell.md");
+const DOC: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/protocol/mock-cell.md"
+));
 
 /// The dotted key paths of a TOML table (tables listed as `[path]` too), `[sim]`'s own keys
 /// left out: they are the daemon's, documented in `config/reference.toml`.
@@ -76,7 +79,11 @@ fn the_documented_examples_parse() {
     );
     assert_eq!(follow.request_timeout_ms, 300);
     // The daemon's own configuration works as a --follow file too.
-    let daemon = follow_link(include_str!("../../config/scpcal.toml")).expect("[links.robot]");
+    let daemon = follow_link(include_str!(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/scpcal.toml"
+    )))
+    .expect("[links.robot]");
     assert!(
         matches!(
             daemon.link,

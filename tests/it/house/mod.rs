@@ -5,8 +5,8 @@
 pub mod config_reference;
 pub mod layering;
 pub mod man_and_version;
+pub mod mock_cell_config_doc;
 pub mod mock_cell_doc;
+pub mod mock_cell_peers;
 pub mod msrv;
 pub mod walkthrough;
-pub mod mock_cell_config_doc;
-pub mod mock_cell_peers;

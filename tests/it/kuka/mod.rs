@@ -4,6 +4,6 @@
 pub mod kuka_checks;
 pub mod kuka_decoders;
 pub mod kuka_doc;
+pub mod kuka_faults;
 pub mod kuka_krl;
 pub mod kuka_link;
-pub mod kuka_faults;

@@ -10,7 +10,9 @@ use scpcal::daemon::api::{Command, Phase, Status};
 use scpcal::daemon::config::{RawConfig, Settings};
 use scpcal::daemon::operator::OperatorClient;
 use scpcal::daemon::plc::opcua::address_space as spec;
-use scpcal::daemon::plc::opcua::client::{as_text, type_name, JobSession, OpcuaClientError, UaStatus};
+use scpcal::daemon::plc::opcua::client::{
+    as_text, type_name, JobSession, OpcuaClientError, UaStatus,
+};
 use scpcal::daemon::plc::opcua::settings::AnonymousAccess;
 use scpcal::daemon::plc::opcua::OpcuaConfig;
 use scpcal::daemon::service::{self, PlcListeners, ServeError};
@@ -91,14 +93,17 @@ impl OpcuaDaemon {
     }
 
     /// A session as the user (or anonymous), retried until the server answers.
-    pub async fn session(&self, user: Option<(&str, &str)>) -> Result<JobSession, OpcuaClientError> {
+    pub async fn session(
+        &self,
+        user: Option<(&str, &str)>,
+    ) -> Result<JobSession, OpcuaClientError> {
         let deadline = tokio::time::Instant::now() + PATIENCE;
         loop {
             match JobSession::connect(&self.url(), user, self.pki.path()).await {
                 // Not yet listening: the server task starts with the daemon.
-                Err(OpcuaClientError::Status(UaStatus::BadNotConnected | UaStatus::BadCommunicationError))
-                    if tokio::time::Instant::now() < deadline =>
-                {
+                Err(OpcuaClientError::Status(
+                    UaStatus::BadNotConnected | UaStatus::BadCommunicationError,
+                )) if tokio::time::Instant::now() < deadline => {
                     tokio::time::sleep(std::time::Duration::from_millis(20)).await;
                 }
                 other => return other,
@@ -133,14 +138,25 @@ async fn anonymous_reads_but_calls_nothing_and_wrong_credentials_are_refused() {
     use UaStatus as StatusCode;
     let cell = start_cell(3000.0, false).await;
     let dir = tempfile::tempdir().unwrap();
-    let daemon = OpcuaDaemon::start(config(&cell, dir.path(), RobotLink::Tcp), AnonymousAccess::Read).await;
+    let daemon = OpcuaDaemon::start(
+        config(&cell, dir.path(), RobotLink::Tcp),
+        AnonymousAccess::Read,
+    )
+    .await;
     let anonymous = daemon.session(None).await.expect("anonymous may read");
-    assert_eq!(anonymous.read_string("Scpcal.Job.State").await.unwrap(), "idle");
+    assert_eq!(
+        anonymous.read_string("Scpcal.Job.State").await.unwrap(),
+        "idle"
+    );
     let refused = anonymous
         .call("Scpcal.Start", vec!["default".into()])
         .await
         .expect_err("anonymous may not start");
-    assert_eq!(status_of(&refused), Some(StatusCode::BadUserAccessDenied), "{refused}");
+    assert_eq!(
+        status_of(&refused),
+        Some(StatusCode::BadUserAccessDenied),
+        "{refused}"
+    );
     anonymous.close().await;
 
     let wrong = daemon
@@ -148,13 +164,29 @@ async fn anonymous_reads_but_calls_nothing_and_wrong_credentials_are_refused() {
         .await
         .err()
         .expect("a wrong password is refused");
-    assert_eq!(status_of(&wrong), Some(StatusCode::BadUserAccessDenied), "{wrong}");
+    assert_eq!(
+        status_of(&wrong),
+        Some(StatusCode::BadUserAccessDenied),
+        "{wrong}"
+    );
 
     // A user, a method in the wrong state: refused with BadInvalidState, nothing changes.
-    let plc = daemon.session(Some((USER, PASSWORD))).await.expect("the user");
-    for method in ["Scpcal.Accept", "Scpcal.JigMoved", "Scpcal.Reject", "Scpcal.Resume"] {
+    let plc = daemon
+        .session(Some((USER, PASSWORD)))
+        .await
+        .expect("the user");
+    for method in [
+        "Scpcal.Accept",
+        "Scpcal.JigMoved",
+        "Scpcal.Reject",
+        "Scpcal.Resume",
+    ] {
         let e = plc.call(method, vec![]).await.expect_err(method);
-        assert_eq!(status_of(&e), Some(StatusCode::BadInvalidState), "{method}: {e}");
+        assert_eq!(
+            status_of(&e),
+            Some(StatusCode::BadInvalidState),
+            "{method}: {e}"
+        );
     }
     // An unknown campaign: the engine's refusal, mapped.
     let e = plc
@@ -167,13 +199,23 @@ async fn anonymous_reads_but_calls_nothing_and_wrong_credentials_are_refused() {
     assert!(store.campaign_ids().unwrap().is_empty());
 
     // STOP honoured at once: start, then Stop while the robot works.
-    let started = plc.call("Scpcal.Start", vec!["default".into()]).await.unwrap();
+    let started = plc
+        .call("Scpcal.Start", vec!["default".into()])
+        .await
+        .unwrap();
     let job = as_text(&started[0]).expect("JobId").to_string();
     assert!(job.ends_with("-default"), "{job}");
-    until("the robot moving", || cell.robot.counters().moves_received > 0).await;
+    until("the robot moving", || {
+        cell.robot.counters().moves_received > 0
+    })
+    .await;
     plc.call("Scpcal.Stop", vec![]).await.expect("stop");
     let status = daemon.status().await;
-    assert_eq!(status.campaign.unwrap().phase, Phase::Paused, "stop pauses the job");
+    assert_eq!(
+        status.campaign.unwrap().phase,
+        Phase::Paused,
+        "stop pauses the job"
+    );
     assert_eq!(plc.read_string("Scpcal.Job.State").await.unwrap(), "error");
     plc.close().await;
     daemon.stop().await;
@@ -196,20 +238,39 @@ pub fn documented_variables() -> Vec<(String, String)> {
 async fn the_documented_address_space_is_the_live_servers() {
     let cell = start_cell(3000.0, false).await;
     let dir = tempfile::tempdir().unwrap();
-    let daemon = OpcuaDaemon::start(config(&cell, dir.path(), RobotLink::Tcp), AnonymousAccess::Read).await;
+    let daemon = OpcuaDaemon::start(
+        config(&cell, dir.path(), RobotLink::Tcp),
+        AnonymousAccess::Read,
+    )
+    .await;
     let session = daemon.session(None).await.unwrap();
     let documented = documented_variables();
     let ids: Vec<&str> = documented.iter().map(|(id, _)| id.as_str()).collect();
-    let values = session.read(&ids).await.expect("every documented node reads");
+    let values = session
+        .read(&ids)
+        .await
+        .expect("every documented node reads");
     let want = spec::variables(&scpcal::daemon::job::Job::of(&Status::default()), 0);
     for ((id, ty), value) in documented.iter().zip(&values) {
-        let (_, spec_value) = want.iter().find(|(i, _)| i == id).unwrap_or_else(|| panic!("{id} not served"));
+        let (_, spec_value) = want
+            .iter()
+            .find(|(i, _)| i == id)
+            .unwrap_or_else(|| panic!("{id} not served"));
         assert_eq!(ty, spec_value.type_name(), "{id}");
         assert_eq!(type_name(value), ty, "{id} live: {value:?}");
     }
     // The example of the document, idle: these values exactly.
-    assert_eq!(session.read_string("Scpcal.Job.State").await.unwrap(), "idle");
-    assert_eq!(session.read_string("Scpcal.Job.ResultCodeName").await.unwrap(), "none");
+    assert_eq!(
+        session.read_string("Scpcal.Job.State").await.unwrap(),
+        "idle"
+    );
+    assert_eq!(
+        session
+            .read_string("Scpcal.Job.ResultCodeName")
+            .await
+            .unwrap(),
+        "none"
+    );
     session.close().await;
     daemon.stop().await;
 }

@@ -196,22 +196,33 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
         field("browse "),
         "Abort Accept Calibration Job JigMoved Reject Result Resume Start Stop Verification Verify"
     );
-    assert!(field("job_variables ").contains("NextPlacement"), "{stdout}");
+    assert!(
+        field("job_variables ").contains("NextPlacement"),
+        "{stdout}"
+    );
     assert_eq!(field("accept_idle "), "BadInvalidState");
     assert_eq!(field("state_after_refusal "), "idle");
     assert_eq!(field("start_again "), "BadInvalidState");
     assert_eq!(field("deciding result_code "), "10 verdict pass");
     assert_eq!(field("done result_code "), "20 accepted");
-    assert!(field("control ").starts_with("1 ok placement 1"), "{stdout}");
+    assert!(
+        field("control ").starts_with("1 ok placement 1"),
+        "{stdout}"
+    );
     let states = field("states ");
     assert!(
-        states.starts_with("idle ") && states.contains("waiting_for_jig") && states.ends_with("deciding done"),
+        states.starts_with("idle ")
+            && states.contains("waiting_for_jig")
+            && states.ends_with("deciding done"),
         "{states}"
     );
     let events = field("events ");
     assert!(events.contains("waiting_for_jig/3"), "{events}");
     assert!(events.ends_with("deciding/4 done/5"), "{events}");
-    assert!(field("event_message ").contains("move the jig to placement 1"), "{stdout}");
+    assert!(
+        field("event_message ").contains("move the jig to placement 1"),
+        "{stdout}"
+    );
 
     let job = field("job ");
     assert_eq!(field("result_job "), job);

@@ -3,7 +3,7 @@
 
 pub mod dataset_doc;
 pub mod export;
+pub mod export_kuka;
 pub mod solve_report_doc;
 pub mod verify;
 pub mod verify_scheduled;
-pub mod export_kuka;

@@ -24,12 +24,7 @@ async fn scheduled_check(
     control: &mut OperatorClient,
     daemon: &Daemon,
 ) -> (ScheduledCheck, Option<Verified>) {
-    let mut sub = daemon
-        .client()
-        .await
-        .subscribe()
-        .await
-        .expect("subscribe");
+    let mut sub = daemon.client().await.subscribe().await.expect("subscribe");
     loop {
         let status = control.call(Command::Status).await.expect("status");
         let job = &status["job"];
@@ -110,7 +105,10 @@ async fn a_bumped_sensor_is_caught_by_a_scheduled_check() {
     // Stored like an operator's verify.
     let stored = scpcal::daemon::verifications::load_all(dir.path());
     assert!(
-        stored.iter().any(|r| r.test.as_ref().is_some_and(|t| t.verdict == DriftVerdict::Recalibrate)),
+        stored.iter().any(|r| r
+            .test
+            .as_ref()
+            .is_some_and(|t| t.verdict == DriftVerdict::Recalibrate)),
         "{stored:?}"
     );
     tokio::time::resume();

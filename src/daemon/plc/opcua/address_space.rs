@@ -20,7 +20,12 @@ pub const NAMESPACE_URI: &str = "urn:scpcal:plc";
 /// The object under `Objects` that holds everything, the methods and the event source.
 pub const ROOT: &str = "Scpcal";
 /// The objects under [`ROOT`] that group the variables.
-pub const OBJECTS: [&str; 4] = ["Scpcal.Job", "Scpcal.Result", "Scpcal.Verification", "Scpcal.Calibration"];
+pub const OBJECTS: [&str; 4] = [
+    "Scpcal.Job",
+    "Scpcal.Result",
+    "Scpcal.Verification",
+    "Scpcal.Calibration",
+];
 /// The event type of the state-change event (a subtype of `BaseEventType`).
 pub const EVENT_TYPE: &str = "Scpcal.JobStateChangedEventType";
 /// The event's own fields (properties of [`EVENT_TYPE`]), with their types.
@@ -91,7 +96,10 @@ fn pose(prefix: &'static [&'static str; 6], p: Option<Pose6>) -> Vec<(&'static s
 pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
     let waiting = job.state == JobState::WaitingForJig;
     let mut v = vec![
-        ("Scpcal.Job.State", NodeValue::String(job.state.name().into())),
+        (
+            "Scpcal.Job.State",
+            NodeValue::String(job.state.name().into()),
+        ),
         ("Scpcal.Job.StateCode", NodeValue::UInt16(job.state_code)),
         (
             "Scpcal.Job.Step",
@@ -101,7 +109,10 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
                 crate::daemon::job::Step::Verifying => "verifying",
             })),
         ),
-        ("Scpcal.Job.ResultCode", NodeValue::UInt16(job.result_code_number)),
+        (
+            "Scpcal.Job.ResultCode",
+            NodeValue::UInt16(job.result_code_number),
+        ),
         (
             "Scpcal.Job.ResultCodeName",
             NodeValue::String(job.result_code.name().into()),
@@ -109,7 +120,10 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
         ("Scpcal.Job.JobId", text(job.job_id.as_deref())),
         ("Scpcal.Job.Recipe", text(job.recipe.as_deref())),
         ("Scpcal.Job.Placement", index(job.placement)),
-        ("Scpcal.Job.PlacementName", text(job.placement_name.as_deref())),
+        (
+            "Scpcal.Job.PlacementName",
+            text(job.placement_name.as_deref()),
+        ),
         (
             "Scpcal.Job.NextPlacement",
             index(job.placement.filter(|_| waiting)),
@@ -117,8 +131,14 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
         ("Scpcal.Job.Placements", count(job.placements)),
         ("Scpcal.Job.PosesDone", count(job.poses_done)),
         ("Scpcal.Job.PosesPlanned", count(job.poses_planned)),
-        ("Scpcal.Job.ProgressPermille", NodeValue::UInt16(job.progress_permille)),
-        ("Scpcal.Job.JigMoveRequested", NodeValue::Boolean(job.jig_move_requested)),
+        (
+            "Scpcal.Job.ProgressPermille",
+            NodeValue::UInt16(job.progress_permille),
+        ),
+        (
+            "Scpcal.Job.JigMoveRequested",
+            NodeValue::Boolean(job.jig_move_requested),
+        ),
         ("Scpcal.Job.Resumable", NodeValue::Boolean(job.resumable)),
         ("Scpcal.Job.Reason", text(job.reason.as_deref())),
     ];
@@ -149,14 +169,20 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
         ],
         result.and_then(|r| r.t_flange_sensor_std),
     ));
-    v.push(("Scpcal.Result.Verdict", verdict(result.and_then(|r| r.verdict))));
+    v.push((
+        "Scpcal.Result.Verdict",
+        verdict(result.and_then(|r| r.verdict)),
+    ));
     let verify = job.verify.as_ref();
     v.extend([
         (
             "Scpcal.Verification.Calibration",
             text(verify.map(|v| v.calibration.as_str())),
         ),
-        ("Scpcal.Verification.Poses", count(verify.map_or(0, |v| v.poses))),
+        (
+            "Scpcal.Verification.Poses",
+            count(verify.map_or(0, |v| v.poses)),
+        ),
         (
             "Scpcal.Verification.MaxDeviationMm",
             NodeValue::Double(verify.map_or(f64::NAN, |v| v.max_deviation_mm)),
@@ -165,7 +191,10 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
             "Scpcal.Verification.ThresholdMm",
             NodeValue::Double(verify.map_or(f64::NAN, |v| v.threshold_mm)),
         ),
-        ("Scpcal.Verification.Verdict", verdict(verify.map(|v| v.verdict))),
+        (
+            "Scpcal.Verification.Verdict",
+            verdict(verify.map(|v| v.verdict)),
+        ),
         (
             "Scpcal.Verification.Test",
             text(

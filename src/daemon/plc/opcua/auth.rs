@@ -8,7 +8,9 @@
 use super::settings::{AnonymousAccess, OpcuaSettings, OpcuaUser};
 use async_trait::async_trait;
 use opcua::crypto::{SecurityPolicy, Thumbprint, X509};
-use opcua::server::authenticator::{user_pass_security_policy_id, AuthManager, Password, UserToken};
+use opcua::server::authenticator::{
+    user_pass_security_policy_id, AuthManager, Password, UserToken,
+};
 use opcua::server::ServerEndpoint;
 use opcua::types::{Error, NodeId, StatusCode, UAString, UserTokenPolicy, UserTokenType};
 

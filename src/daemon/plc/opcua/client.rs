@@ -144,7 +144,11 @@ impl JobSession {
 
     /// Calls the method `id` (`Scpcal.Start`, ...) on the `Scpcal` object: its outputs, or
     /// the status code it answered.
-    pub async fn call(&self, id: &str, args: Vec<Variant>) -> Result<Vec<Variant>, OpcuaClientError> {
+    pub async fn call(
+        &self,
+        id: &str,
+        args: Vec<Variant>,
+    ) -> Result<Vec<Variant>, OpcuaClientError> {
         let result = self
             .session
             .call_one(CallMethodRequest {
@@ -167,7 +171,10 @@ impl JobSession {
     }
 }
 
-async fn read_values(session: &Session, nodes: &[NodeId]) -> Result<Vec<Variant>, OpcuaClientError> {
+async fn read_values(
+    session: &Session,
+    nodes: &[NodeId],
+) -> Result<Vec<Variant>, OpcuaClientError> {
     let ids: Vec<ReadValueId> = nodes
         .iter()
         .map(|n| ReadValueId {
@@ -176,9 +183,7 @@ async fn read_values(session: &Session, nodes: &[NodeId]) -> Result<Vec<Variant>
             ..Default::default()
         })
         .collect();
-    let values = session
-        .read(&ids, TimestampsToReturn::Neither, 0.0)
-        .await?;
+    let values = session.read(&ids, TimestampsToReturn::Neither, 0.0).await?;
     values
         .into_iter()
         .map(|dv| match dv.status {

@@ -25,8 +25,8 @@ use opcua::server::node_manager::{MethodCall, ParsedReadValueId, RequestContext,
 use opcua::server::CreateMonitoredItem;
 use opcua::sync::RwLock;
 use opcua::types::{
-    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, StatusCode,
-    TimestampsToReturn, Variant, VariableTypeId,
+    DataTypeId, DataValue, NodeId, ObjectId, ObjectTypeId, StatusCode, TimestampsToReturn,
+    VariableTypeId, Variant,
 };
 use std::time::Duration;
 
@@ -99,7 +99,11 @@ impl ScpcalNodes {
             Ok(_) if !method.outputs.is_empty() => Err(StatusCode::BadInternalError),
             Ok(_) => Ok(Vec::new()),
             Err(e) => {
-                tracing::info!(user, command = method.command.name(), "opcua method refused by the engine: {e}");
+                tracing::info!(
+                    user,
+                    command = method.command.name(),
+                    "opcua method refused by the engine: {e}"
+                );
                 Err(engine_status(&e))
             }
         }
@@ -156,10 +160,14 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
             .event_notifier(EventNotifier::SUBSCRIBE_TO_EVENTS)
             .insert(address_space);
         for object in spec::OBJECTS {
-            ObjectBuilder::new(&id(object), spec::browse_name(object), spec::browse_name(object))
-                .component_of(root.clone())
-                .has_type_definition(ObjectTypeId::BaseObjectType)
-                .insert(address_space);
+            ObjectBuilder::new(
+                &id(object),
+                spec::browse_name(object),
+                spec::browse_name(object),
+            )
+            .component_of(root.clone())
+            .has_type_definition(ObjectTypeId::BaseObjectType)
+            .insert(address_space);
         }
         let initial = spec::variables(&Job::of(&self.engine.status()), 0);
         for (node, value) in &initial {
@@ -252,7 +260,13 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
     ) {
         let to_read: Vec<_> = items.iter().map(|r| r.item_to_monitor()).collect();
         let values = self
-            .read_values(context, address_space, &to_read, 0.0, TimestampsToReturn::Both)
+            .read_values(
+                context,
+                address_space,
+                &to_read,
+                0.0,
+                TimestampsToReturn::Both,
+            )
             .await;
         for (value, node) in values.into_iter().zip(items.iter_mut()) {
             if value.status() != StatusCode::BadAttributeIdInvalid {

@@ -20,8 +20,8 @@ use opcua::server::address_space::add_namespaces;
 use opcua::server::node_manager::memory::InMemoryNodeManagerBuilder;
 use opcua::server::{ServerBuilder, ServerEndpoint, ANONYMOUS_USER_TOKEN_ID};
 use opcua::types::{
-    AttributeId, ByteString, DataValue, DateTime, LocalizedText, MessageSecurityMode,
-    NumericRange, ObjectId, ObjectTypeId, QualifiedName, UAString, Variant,
+    AttributeId, ByteString, DataValue, DateTime, LocalizedText, MessageSecurityMode, NumericRange,
+    ObjectId, ObjectTypeId, QualifiedName, UAString, Variant,
 };
 use std::collections::HashMap;
 use std::future::Future;
@@ -89,7 +89,10 @@ pub fn serve(
             "Aes128_Sha256_RsaOaep" => SecurityPolicy::Aes128Sha256RsaOaep,
             _ => SecurityPolicy::Aes256Sha256RsaPss,
         };
-        for mode in [MessageSecurityMode::Sign, MessageSecurityMode::SignAndEncrypt] {
+        for mode in [
+            MessageSecurityMode::Sign,
+            MessageSecurityMode::SignAndEncrypt,
+        ] {
             builder = builder.add_endpoint(
                 format!("{}_{mode}", policy.uri_name()),
                 ServerEndpoint::new("/", p, mode, &tokens),
@@ -98,7 +101,9 @@ pub fn serve(
     }
     let (server, handle) = builder.build().map_err(|e| format!("opcua server: {e}"))?;
     let secured = !settings.security_policies.is_empty();
-    if secured && (handle.info().server_certificate.is_none() || handle.info().server_pkey.is_none()) {
+    if secured
+        && (handle.info().server_certificate.is_none() || handle.info().server_pkey.is_none())
+    {
         return Err(match &settings.certificate {
             Some((cert, key)) => format!(
                 "opcua: cannot read the certificate {} or its key {}",
@@ -193,7 +198,11 @@ async fn publish(
                 let root = nodes.node_id(spec::ROOT);
                 let server = ObjectId::Server.into();
                 subscriptions.notify_events(
-                    [(&event as &dyn Event, &root), (&event as &dyn Event, &server)].into_iter(),
+                    [
+                        (&event as &dyn Event, &root),
+                        (&event as &dyn Event, &server),
+                    ]
+                    .into_iter(),
                 );
             }
             last_state = Some(state);
@@ -258,8 +267,7 @@ impl opcua::server::EventField for JobStateChanged {
         remaining_path: &[QualifiedName],
     ) -> Variant {
         if let [field] = remaining_path {
-            if field.namespace_index == self.namespace_index && attribute_id == AttributeId::Value
-            {
+            if field.namespace_index == self.namespace_index && attribute_id == AttributeId::Value {
                 return match field.name.as_ref() {
                     "State" => Variant::from(self.state.clone()),
                     "StateCode" => Variant::from(self.state_code),
@@ -269,7 +277,8 @@ impl opcua::server::EventField for JobStateChanged {
                 };
             }
         }
-        self.base.get_value(attribute_id, index_range, remaining_path)
+        self.base
+            .get_value(attribute_id, index_range, remaining_path)
     }
 }
 

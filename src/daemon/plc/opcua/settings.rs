@@ -244,10 +244,14 @@ impl OpcuaConfig {
                 .file_stem()
                 .and_then(|s| s.to_str())
                 .filter(|s| valid_user_name(s))
-                .ok_or_else(|| problem("its file name is not a user name ([A-Za-z0-9_.-])".into()))?;
+                .ok_or_else(|| {
+                    problem("its file name is not a user name ([A-Za-z0-9_.-])".into())
+                })?;
             user_certificates.push((name.to_string(), path.clone()));
         }
-        if self.anonymous == AnonymousAccess::None && users.is_empty() && user_certificates.is_empty()
+        if self.anonymous == AnonymousAccess::None
+            && users.is_empty()
+            && user_certificates.is_empty()
         {
             return Err(OpcuaConfigError::NobodyAdmitted);
         }
@@ -371,7 +375,9 @@ mod tests {
 
     #[test]
     fn enabled_without_the_feature_names_it() {
-        let err = parse("enabled = true").validate(false).expect_err("no feature");
+        let err = parse("enabled = true")
+            .validate(false)
+            .expect_err("no feature");
         assert_eq!(err, OpcuaConfigError::FeatureMissing);
         assert!(err.to_string().contains("`opcua` feature"), "{err}");
     }
@@ -408,7 +414,11 @@ mod tests {
                 && err.to_string().contains("0644"),
             "{err}"
         );
-        let path = users_file(dir.path(), "# the line PLC\nplc:correct-horse-battery\n", 0o600);
+        let path = users_file(
+            dir.path(),
+            "# the line PLC\nplc:correct-horse-battery\n",
+            0o600,
+        );
         let settings = OpcuaConfig {
             users_file: Some(path),
             ..config
@@ -429,9 +439,11 @@ mod tests {
         assert!(parse_users("p lc:correct-horse-battery\n")
             .unwrap_err()
             .contains("user name"));
-        assert!(parse_users("a:correct-horse-battery\na:correct-horse-battery")
-            .unwrap_err()
-            .contains("twice"));
+        assert!(
+            parse_users("a:correct-horse-battery\na:correct-horse-battery")
+                .unwrap_err()
+                .contains("twice")
+        );
         // A colon in the password is the password's.
         let users = parse_users("plc:a:b:c:d:e:f:g:h:i\n").unwrap();
         assert!(users[0].matches("plc", "a:b:c:d:e:f:g:h:i"));
