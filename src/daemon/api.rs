@@ -482,7 +482,17 @@ pub struct History {
     pub active: Option<String>,
     /// Every accepted calibration, newest first.
     pub calibrations: Vec<crate::daemon::records::CalibrationRecord>,
+    /// The active calibration's stored verifications, oldest first (the newest
+    /// [`HISTORY_VERIFICATIONS`]); absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub verifications: Vec<crate::daemon::verifications::VerificationRecord>,
+    /// The trend over all of them (absent with fewer than 3 tested).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verification_trend: Option<crate::core::verify::trend::Trend>,
 }
+
+/// The most verifications a `history` reply lists (the trend uses them all).
+pub const HISTORY_VERIFICATIONS: usize = 100;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -528,7 +538,11 @@ pub struct Verified {
     /// (`core::verify::trend`): the creep rate per component and which are significant.
     /// Absent with fewer than 3 tested verifications.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub trend: Option<crate::core::verify::trend::Trend>,
+    pub trend: Option<Box<crate::core::verify::trend::Trend>>,
+    /// The sensor's internal temperature with its last frame, °C (absent when the sensor
+    /// reports none: only the Gocator link does).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_temperature_c: Option<f64>,
 }
 
 /// `check`: what the devices say where the robot stands; nothing moved. Each item is `null`

@@ -1251,7 +1251,12 @@ async fn ctl_prints_status_and_results_for_people_and_json_for_scripts() {
     );
     assert!(text.contains("± std"), "{text}");
 
-    let mut args = ctl_args(server.addr, CtlCommand::History);
+    let mut args = ctl_args(
+        server.addr,
+        CtlCommand::History {
+            verifications: false,
+        },
+    );
     args.json = true;
     let (result, text) = run_ctl(args).await;
     result.expect("history");

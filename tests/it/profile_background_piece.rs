@@ -7,7 +7,9 @@
 
 use nalgebra::Vector2;
 use rand::{rngs::StdRng, SeedableRng};
-use scpcal::core::profile::{extract_five_points, render_strings, ExtractionSettings, ProfileStyle};
+use scpcal::core::profile::{
+    extract_five_points, render_strings, ExtractionSettings, ProfileStyle,
+};
 use scpcal::core::testkit::{standard_jig, standard_view};
 
 #[test]
@@ -20,7 +22,10 @@ fn a_narrow_piece_of_wall_at_the_edge_of_the_view_is_background() {
     // Shifted along y (a sensor translation: the shape stays the jig's) so that the last
     // string sits half-way between two columns 1.4 mm from the view's edge: six visible
     // columns, a 0.525 mm gap in the wall behind it, and 16 columns of wall beyond.
-    let last = centres.iter().map(|c| c.x).fold(f64::NEG_INFINITY, f64::max);
+    let last = centres
+        .iter()
+        .map(|c| c.x)
+        .fold(f64::NEG_INFINITY, f64::max);
     for c in &mut centres {
         c.x += 73.6125 - last;
     }

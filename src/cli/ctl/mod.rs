@@ -94,7 +94,11 @@ pub enum CtlCommand {
     /// Discard the current result.
     Reject,
     /// Accepted calibrations, newest first.
-    History,
+    History {
+        /// List the active calibration's stored verifications (and their trend) instead.
+        #[arg(long)]
+        verifications: bool,
+    },
     /// Make an earlier accepted calibration active again.
     Rollback { calibration: String },
     /// Record the robot's current joints as the taught pose of a placement.
@@ -128,7 +132,7 @@ impl CtlCommand {
             },
             CtlCommand::Accept { force } => Command::Accept { force: *force },
             CtlCommand::Reject => Command::Reject,
-            CtlCommand::History => Command::History,
+            CtlCommand::History { .. } => Command::History,
             CtlCommand::Rollback { calibration } => Command::Rollback {
                 calibration: calibration.clone(),
             },
@@ -246,7 +250,13 @@ pub async fn run_with<W: Write>(
     };
     if !args.command.follows() {
         let mut client = connect(addr, &token).await?;
-        return send(&mut client, &command, args.json, out).await;
+        let verifications = matches!(
+            args.command,
+            CtlCommand::History {
+                verifications: true
+            }
+        );
+        return send(&mut client, &command, args.json, verifications, out).await;
     }
     // Subscribe first, so that nothing the command sets off is missed.
     let mut subscription = connect(addr, &token).await?.subscribe().await?;
@@ -256,7 +266,7 @@ pub async fn run_with<W: Write>(
     }
     progress.mark_baseline();
     let mut client = connect(addr, &token).await?;
-    send(&mut client, &command, args.json, out).await?;
+    send(&mut client, &command, args.json, false, out).await?;
     follow(
         subscription,
         progress,
@@ -324,6 +334,7 @@ async fn send<W: Write>(
     client: &mut OperatorClient,
     command: &Command,
     json: bool,
+    verifications: bool,
     out: &mut Output<W>,
 ) -> Result<(), CtlError> {
     let reply = client
@@ -338,7 +349,12 @@ async fn send<W: Write>(
         message: e.to_string(),
     })?;
     if !json {
-        out.print(&format_reply(command, &typed))?;
+        match &typed {
+            Reply::History(h) if verifications => {
+                out.print(&print_verify::format_verifications(h))?
+            }
+            _ => out.print(&format_reply(command, &typed))?,
+        }
     }
     match &typed {
         Reply::Verified(v) if v.verdict == Outcome::Fail => Err(CtlError::CheckFailed(format!(

@@ -1,5 +1,6 @@
 //! `ctl verify`'s lines for the statistical test (`core::verify`): the verdict with its
-//! statistic and p-value, the estimated SCP change with its std, and why.
+//! statistic and p-value, the estimated SCP change with its std, and why; the poses left out
+//! and the trend over the calibration's stored verifications.
 
 use crate::core::verify::{DriftVerdict, VerifyTest};
 use crate::daemon::api::Verified;
@@ -48,7 +49,37 @@ pub fn test_rows(v: &Verified) -> Vec<(String, String)> {
         ));
     }
     rows.extend(t.reasons.iter().map(|r| ("reason".to_owned(), r.clone())));
+    rows.extend(v.skipped.iter().map(|s| ("left out".to_owned(), s.clone())));
+    if let Some(trend) = &v.trend {
+        rows.push(("trend".to_owned(), trend_line(trend)));
+    }
     rows
+}
+
+/// `over 12 verifications: creeping z (+0.096 ± 0.012 mm/day)`, or `no creep`.
+pub fn trend_line(t: &crate::core::verify::trend::Trend) -> String {
+    use crate::core::pose::Pose6;
+    let creeping: Vec<String> = t
+        .creeping
+        .iter()
+        .filter_map(|name| {
+            let i = Pose6::NAMES.iter().position(|n| n == name)?;
+            let unit = if i >= 3 { "deg/day" } else { "mm/day" };
+            Some(format!(
+                "{name} ({:+.4} ± {:.4} {unit})",
+                t.rate_per_day[i], t.rate_std_per_day[i]
+            ))
+        })
+        .collect();
+    if creeping.is_empty() {
+        format!("over {} verifications: no creep", t.verifications)
+    } else {
+        format!(
+            "over {} verifications: creeping {}",
+            t.verifications,
+            creeping.join(", ")
+        )
+    }
 }
 
 fn baseline_word(t: &VerifyTest) -> &'static str {
@@ -94,4 +125,50 @@ pub fn recalibrate_reason(v: &Verified) -> String {
         .as_ref()
         .map(|t| format!("recalibrate: {}", t.reasons.join("; ")))
         .unwrap_or_default()
+}
+
+/// `ctl history --verifications`: one line per stored verification of the active
+/// calibration, oldest first, then the trend.
+pub fn format_verifications(h: &crate::daemon::api::History) -> String {
+    if h.verifications.is_empty() {
+        return format!(
+            "no verifications of {}\n",
+            h.active
+                .as_deref()
+                .unwrap_or("any calibration (none is active)")
+        );
+    }
+    let mut out = format!(
+        "{:<20}  {:<12}  {:>5}  {:>9}  {:<11}  {:>9}  {:>9}  {:>8}  {}\n",
+        "when (UTC)",
+        "calibration",
+        "poses",
+        "spread mm",
+        "test",
+        "change mm",
+        "change °",
+        "p",
+        "sensor °C"
+    );
+    for r in &h.verifications {
+        let t = r.test.as_ref();
+        let num =
+            |v: Option<f64>, digits: usize| v.map_or("-".to_owned(), |v| format!("{v:.digits$}"));
+        out.push_str(&format!(
+            "{:<20}  {:<12}  {:>5}  {:>9.3}  {:<11}  {:>9}  {:>9}  {:>8}  {}\n",
+            crate::report::utc::iso8601(r.unix_s),
+            r.calibration,
+            r.poses,
+            r.max_deviation_mm,
+            t.map_or("none", |t| t.verdict.name()),
+            num(t.map(|t| t.translation_change_mm), 3),
+            num(t.map(|t| t.rotation_change_deg), 4),
+            t.map_or("-".to_owned(), |t| format!("{:.2e}", t.p_value)),
+            num(r.sensor_temperature_c, 1),
+        ));
+    }
+    if let Some(trend) = &h.verification_trend {
+        out.push_str(&format!("trend {}\n", trend_line(trend)));
+    }
+    out
 }

@@ -192,6 +192,8 @@ fn history_has_fixed_columns_utc_dates_and_marks_the_active_and_forced() {
     let empty = crate::daemon::api::History {
         active: None,
         calibrations: vec![],
+        verifications: vec![],
+        verification_trend: None,
     };
     assert_eq!(format_history(&empty), "no calibrations\n");
 }

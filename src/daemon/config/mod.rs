@@ -36,6 +36,6 @@ pub use raw::{
     CampaignDefaults, NoiseFigures, RawConfig, RawEstimator, RawJig, RawLinks, RawRobot, RawSensor,
     RawState,
 };
-pub use raw_verify::{RawVerify, VerifySchedule};
 pub use raw_campaign::{MovedJoints, RawCampaign, RawGenerate, RawPlacement, WholeArm};
+pub use raw_verify::{RawVerify, VerifySchedule};
 pub use settings::{GenerateSettings, PlacementSettings, PoseSource, Settings};

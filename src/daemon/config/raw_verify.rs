@@ -131,11 +131,7 @@ pub fn parse_interval(text: &str) -> Result<Duration, String> {
         "min" | "m" => 60.0,
         "h" => 3600.0,
         "d" => 86_400.0,
-        u => {
-            return Err(format!(
-                "`{text}`: unit `{u}` is not one of s, min, h, d"
-            ))
-        }
+        u => return Err(format!("`{text}`: unit `{u}` is not one of s, min, h, d")),
     };
     let s = value * seconds;
     if !(s.is_finite() && s >= MIN_INTERVAL.as_secs_f64() && s <= 366.0 * 86_400.0) {

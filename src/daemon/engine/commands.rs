@@ -25,7 +25,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Command::Result { campaign } => {
                 passive_result(self.persist.store(), campaign, self.current.as_ref())
             }
-            Command::History => passive_history(self.persist.store()),
+            Command::History => {
+                passive_history(self.persist.store(), self.settings.verify.false_alarm_rate)
+            }
             Command::Start { campaign } => {
                 if let Some(p) = phase.filter(|p| !p.is_terminal()) {
                     return Err(EngineError::WrongPhase(format!(
@@ -266,11 +268,25 @@ pub(super) fn passive_result(
 }
 
 /// `history`: every accepted calibration and which is active.
-pub(super) fn passive_history(store: &Store) -> Result<Reply, EngineError> {
+pub(super) fn passive_history(store: &Store, false_alarm_rate: f64) -> Result<Reply, EngineError> {
+    use crate::daemon::verifications;
     let active = store.active().map_err(storage)?.map(|c| c.id);
     let calibrations = store.history().map_err(storage)?;
+    let mut mine: Vec<_> = verifications::load_all(store.root())
+        .into_iter()
+        .filter(|r| Some(&r.calibration) == active.as_ref())
+        .collect();
+    let verification_trend = active.as_ref().and_then(|id| {
+        crate::core::verify::trend::trend(&verifications::trend_points(&mine, id), false_alarm_rate)
+    });
+    let keep = mine
+        .len()
+        .saturating_sub(crate::daemon::api::HISTORY_VERIFICATIONS);
+    mine.drain(..keep);
     Ok(Reply::History(History {
         active,
         calibrations,
+        verifications: mine,
+        verification_trend,
     }))
 }

@@ -359,6 +359,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let passive = Passive {
             store: self.persist.store(),
             heartbeat: &self.heartbeat,
+            false_alarm_rate: self.settings.verify.false_alarm_rate,
             status: Status {
                 robot: self.health.robot.to_string(),
                 sensor: self.health.sensor.to_string(),

@@ -22,6 +22,8 @@ pub(super) struct Passive<'a> {
     pub(super) store: &'a Store,
     pub(super) heartbeat: &'a AtomicU64,
     pub(super) status: Status,
+    /// `[verify] false_alarm_rate`, for the trend `history` shows.
+    pub(super) false_alarm_rate: f64,
 }
 
 pub(super) enum Raced<T> {
@@ -55,7 +57,9 @@ pub(super) async fn race<T>(
                         Command::Result { campaign } => {
                             commands::passive_result(passive.store, campaign.clone(), None)
                         }
-                        Command::History => commands::passive_history(passive.store),
+                        Command::History => {
+                            commands::passive_history(passive.store, passive.false_alarm_rate)
+                        }
                         other => Err(EngineError::WrongPhase(format!(
                             "`{}` is not possible while the campaign is busy (abort first)",
                             other.name()

@@ -33,10 +33,12 @@ impl Clock {
     }
 }
 
-/// When the next scheduled check is due (tokio time, so paused-time tests drive it).
+/// When the next scheduled check is due (tokio time, so paused-time tests drive it): an
+/// instant fixed when the schedule starts and after each check, so the loop's other wake-ups
+/// (the heartbeat) do not push it back.
 pub(super) struct Due {
     schedule: VerifySchedule,
-    last: Instant,
+    next: Option<Instant>,
 }
 
 fn now_unix_s() -> f64 {
@@ -47,25 +49,30 @@ fn now_unix_s() -> f64 {
 
 impl Due {
     pub(super) fn start(schedule: VerifySchedule) -> Self {
-        Due {
+        let mut due = Due {
             schedule,
-            last: Instant::now(),
-        }
+            next: None,
+        };
+        due.ran();
+        due
     }
 
     /// Resolves when the next check is due; never when none is scheduled.
     pub(super) async fn wait(&self) {
-        match self.schedule.wait(self.last.elapsed(), now_unix_s()) {
-            // At least a second away from the last one, so a time of day just reached
-            // does not fire twice.
-            Some(wait) => sleep_until(Instant::now() + wait.max(std::time::Duration::from_secs(1))).await,
+        match self.next {
+            Some(at) => sleep_until(at).await,
             None => std::future::pending().await,
         }
     }
 
-    /// The check that came due is being handled: the period counts from now.
+    /// The check that came due is being handled (or the schedule starts): the period counts
+    /// from now, and a time of day just reached is at least a second away.
     pub(super) fn ran(&mut self) {
-        self.last = Instant::now();
+        let now = Instant::now();
+        self.next = self
+            .schedule
+            .wait(std::time::Duration::ZERO, now_unix_s())
+            .map(|w| now + w.max(std::time::Duration::from_secs(1)));
     }
 }
 

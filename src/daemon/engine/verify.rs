@@ -71,6 +71,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let passive = Passive {
             store: self.persist.store(),
             heartbeat: &self.heartbeat,
+            false_alarm_rate: self.settings.verify.false_alarm_rate,
             status: self.status(),
         };
         let job = verify_job(
@@ -86,7 +87,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                 let reply = match outcome {
                     Ok(measured) => {
                         let mut v = verified(&self.settings, plan, measured);
-                        v.trend = self.keep_verification(&v).await;
+                        v.trend = self.keep_verification(&v).await.map(Box::new);
                         if let Some(t) = v.trend.as_ref().filter(|t| !t.creeping.is_empty()) {
                             tracing::warn!(
                                 calibration = %v.calibration,
@@ -137,8 +138,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             threshold_mm: v.threshold_mm,
             test: v.test.clone(),
             test_error: v.test_error.clone(),
-            // No sensor link reports a temperature yet.
-            sensor_temperature_c: None,
+            sensor_temperature_c: v.sensor_temperature_c,
         };
         let rate = self.settings.verify.false_alarm_rate;
         let saved = self
@@ -308,6 +308,7 @@ fn verified(settings: &Settings, plan: VerifyPlan, measured: Measured) -> Verifi
         test,
         test_error,
         trend: None,
+        sensor_temperature_c: measured.sensor_temperature_c,
     }
 }
 
@@ -418,6 +419,8 @@ struct Measured {
     observations: Vec<Observation>,
     /// The poses left out (every reading refused by the gate), why, one line each.
     skipped: Vec<String>,
+    /// °C, when the sensor reports it.
+    sensor_temperature_c: Option<f64>,
     /// Largest distance of the jig origin from its mean over the poses, mm.
     max_deviation_mm: f64,
 }
@@ -480,7 +483,15 @@ async fn verify_job<R: RobotController, S: LineSensor>(
         )));
     }
     let mean = origins.iter().sum::<nalgebra::Vector3<f64>>() / origins.len().max(1) as f64;
+    // The internal temperature the sensor reported with its last frame (the Gocator's
+    // health channel), when it reports one.
+    let sensor_temperature_c = devices
+        .sensor
+        .last_frame()
+        .and_then(|f| f.temperatures)
+        .and_then(|t| t.internal_c);
     Ok(Measured {
+        sensor_temperature_c,
         skipped,
         observations,
         max_deviation_mm: origins

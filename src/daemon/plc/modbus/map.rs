@@ -5,9 +5,9 @@
 //! Poses in the registers are `trans-rz-ry-rx` (`T = Trans(x,y,z)·Rz(rz)·Ry(ry)·Rx(rx)`),
 //! mm and degrees, as IEEE 754 single floats over two registers, high word first.
 
+use crate::core::verify::DriftVerdict;
 use crate::daemon::api::{EngineError, Status};
 use crate::daemon::job::{Job, JobCommand, Step};
-use crate::core::verify::DriftVerdict;
 use crate::report::verdict::Outcome;
 
 /// The map's version (input register 0); a change of layout changes it.
