@@ -165,6 +165,10 @@ async fn demo(args: &DemoArgs, out: &mut dyn Write) -> Result<(), DemoError> {
                 // The simulated arm's maximum, so the campaign's percentages mean the same.
                 max_joint_speed_deg_s: args.joint_speed_deg_s,
                 max_joint_accel_deg_s2: (20.0 * args.joint_speed_deg_s).min(100_000.0),
+                // The mock controller shares this machine's cores with the daemon: on a loaded
+                // machine its RTDE may show the program running later than a real controller's
+                // would (the 1 s default was missed once in five suite runs at load 13).
+                accept_timeout_ms: 5_000,
                 ..UrLinkConfig::new("127.0.0.1")
             });
             Some(server)
