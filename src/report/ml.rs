@@ -3,6 +3,7 @@
 //! Serialised as is into `--json`, rendered as text for the terminal.
 
 use crate::core::identify::ml::{MlSolution, NoiseModel, Unknown};
+use crate::core::identify::noise_scale::{check_noise_scale, DEFAULT_NOISE_CONFIDENCE};
 use crate::core::identify::observability::{Conditioning, HeldReason};
 use crate::core::identify::validation::PlacementPrediction;
 use crate::core::jig::StringId;
@@ -152,6 +153,18 @@ pub struct NoiseReport {
     pub joint_sigma_deg: f64,
 }
 
+/// Is the stated noise right ([`crate::core::identify::noise_scale`])?
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NoiseCheckReport {
+    pub confidence: f64,
+    /// Where the variance factor lies with that probability if the noise is as stated.
+    pub interval: [f64; 2],
+    /// The residuals' noise over the stated (`sqrt(variance_factor)`).
+    pub noise_scale: f64,
+    /// The variance factor is outside `interval`.
+    pub stated_noise_wrong: bool,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MlSolverReport {
     pub passes: usize,
@@ -177,6 +190,9 @@ pub struct MlSection {
     /// A-posteriori variance of unit weight (1 when the noise figures fit the data).
     pub variance_factor: f64,
     pub degrees_of_freedom: usize,
+    /// The variance factor against its 99 % interval under the stated noise; `null` without
+    /// degrees of freedom.
+    pub noise_check: Option<NoiseCheckReport>,
     /// RMS of all measured-minus-predicted coordinates, mm.
     pub rms_mm: f64,
     pub sample_residuals: Vec<MlSampleResidual>,
@@ -294,6 +310,17 @@ impl MlSection {
                 .collect(),
             variance_factor: sol.variance_factor,
             degrees_of_freedom: sol.degrees_of_freedom,
+            noise_check: check_noise_scale(
+                sol.variance_factor,
+                sol.degrees_of_freedom,
+                DEFAULT_NOISE_CONFIDENCE,
+            )
+            .map(|c| NoiseCheckReport {
+                confidence: c.confidence,
+                interval: c.interval,
+                noise_scale: c.noise_scale,
+                stated_noise_wrong: c.stated_noise_wrong(),
+            }),
             rms_mm: sol.rms_mm(),
             sample_residuals,
             outliers: sol
@@ -406,6 +433,29 @@ impl MlSection {
             self.noise.sensor_sigma_mm,
             self.noise.joint_sigma_deg
         )?;
+        if let Some(c) = &self.noise_check {
+            if c.stated_noise_wrong {
+                writeln!(
+                    s,
+                    "stated noise is wrong: the residuals are {:.2} times the stated noise \
+                     (variance factor {:.3} outside [{:.3}, {:.3}], the {:.0} % interval of the \
+                     stated noise); the stds are scaled by it",
+                    c.noise_scale,
+                    self.variance_factor,
+                    c.interval[0],
+                    c.interval[1],
+                    100.0 * c.confidence
+                )?;
+            } else {
+                writeln!(
+                    s,
+                    "stated noise fits: variance factor within [{:.3}, {:.3}] ({:.0} %)",
+                    c.interval[0],
+                    c.interval[1],
+                    100.0 * c.confidence
+                )?;
+            }
+        }
         writeln!(
             s,
             "solver: {} pass(es), {} iterations, {} evaluations",

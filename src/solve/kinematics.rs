@@ -1,7 +1,8 @@
 //! The kinematic model of a solve: which kinematic parameters are identified beside the SCP
 //! (`--kinematics`, `[estimator] kinematics`), the priors they are weighted with, and the two
 //! report sections that say what the data did: per parameter the posterior over prior standard
-//! deviation, and for `select` the held-out error of every candidate model.
+//! deviation, and for `select` the predicted point error of every candidate model (for
+//! `select_held_out` its leave-one-placement-out error).
 //!
 //! Units at this edge: mm and degrees.
 
@@ -13,6 +14,9 @@ use crate::core::identify::selection::{
     default_candidates, select_kinematics, ModelSelection, DEFAULT_MIN_RELATIVE_GAIN,
 };
 use crate::core::identify::ParamId;
+use crate::core::plan::model_choice::{
+    choose_by_predicted_error, ChoiceError, PredictedChoice, DEFAULT_PREDICTED_GAIN,
+};
 use crate::core::robot::KinParam;
 use serde::{Deserialize, Serialize};
 use std::fmt::{self, Write as _};
@@ -27,11 +31,17 @@ pub enum KinematicsMode {
     /// names none, so the default solve is SCP only).
     #[default]
     Listed,
-    /// Chosen on held-out placements: SCP only, + joint offsets, + offsets and lengths, +
-    /// every DH parameter (and the listed kinematic parameters as one more candidate), each
-    /// MAP with priors; the one with the smallest leave-one-placement-out error wins if it
-    /// beats SCP only by [`DEFAULT_MIN_RELATIVE_GAIN`]. ML only.
+    /// Chosen by the point error each model is predicted to leave
+    /// ([`crate::core::plan::model_choice`]): SCP only, + joint offsets, + offsets and
+    /// lengths, + every DH parameter (and the listed kinematic parameters as one more
+    /// candidate), each MAP with priors, the priors' and the noise's scale estimated from the
+    /// residuals; a kinematic model must beat SCP only by [`DEFAULT_PREDICTED_GAIN`]. ML only.
     Select,
+    /// The same candidates chosen by the leave-one-placement-out error (the choice before
+    /// issue 26; noisy with three placements): the smallest wins if it beats SCP only by
+    /// [`DEFAULT_MIN_RELATIVE_GAIN`]. ML only.
+    #[value(name = "select_held_out")]
+    SelectHeldOut,
 }
 
 impl KinematicsMode {
@@ -40,7 +50,13 @@ impl KinematicsMode {
             KinematicsMode::None => "none",
             KinematicsMode::Listed => "listed",
             KinematicsMode::Select => "select",
+            KinematicsMode::SelectHeldOut => "select_held_out",
         }
+    }
+
+    /// `select` or `select_held_out`: the kinematic model is chosen (MAP, ML only).
+    pub fn is_select(self) -> bool {
+        matches!(self, KinematicsMode::Select | KinematicsMode::SelectHeldOut)
     }
 }
 
@@ -63,7 +79,7 @@ pub struct PriorRatioReport {
     pub ratio: f64,
 }
 
-/// One candidate model of `kinematics = "select"`.
+/// One candidate model of `kinematics = "select"` / `"select_held_out"`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelScoreReport {
@@ -71,61 +87,114 @@ pub struct ModelScoreReport {
     pub name: String,
     /// The kinematic parameters it identifies beside the SCP.
     pub kinematics: Vec<String>,
-    /// Leave-one-placement-out RMS of the measured-minus-predicted `(y, z)`, mm; `null` when
-    /// some placement could not be predicted (then `error` says why).
+    /// `select`: the predicted RMS point error over the campaign's poses after the best
+    /// rigid alignment, mm; `null` under `select_held_out` or when it cannot be predicted.
+    pub predicted_mm: Option<f64>,
+    /// `select_held_out`: leave-one-placement-out RMS of the measured-minus-predicted
+    /// `(y, z)`, mm; `null` under `select` or when some placement could not be predicted.
     pub held_out_rms_mm: Option<f64>,
     pub error: Option<String>,
 }
 
-/// What `kinematics = "select"` chose and why.
+/// What `kinematics = "select"` (or `"select_held_out"`) chose and why.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSelectionReport {
+    /// `predicted_point_error` (`select`) or `held_out_placements` (`select_held_out`).
+    pub criterion: String,
     pub candidates: Vec<ModelScoreReport>,
     /// The name of the chosen candidate (its parameters are the report's `robot`).
     pub chosen: String,
-    /// Held-out error without kinematic parameters (SCP only) and with the chosen ones, mm.
-    pub held_out_without_mm: Option<f64>,
-    pub held_out_with_mm: Option<f64>,
-    /// How much better (relative) than SCP only a kinematic model had to predict.
+    /// `select`: the kinematic priors' scale the residuals support (empirical Bayes; 1: as
+    /// stated) and the noise variance over the stated (the variance factor); `null` otherwise.
+    pub kin_prior_scale: Option<f64>,
+    pub noise_variance_scale: Option<f64>,
+    /// The criterion's figure without kinematic parameters (SCP only) and with the chosen
+    /// ones, mm (predicted point error or held-out error).
+    pub without_mm: Option<f64>,
+    pub with_mm: Option<f64>,
+    /// How much better (relative) than SCP only a kinematic model had to be.
     pub min_relative_gain: f64,
 }
 
 impl ModelSelectionReport {
-    fn new(sel: &ModelSelection, min_relative_gain: f64) -> Self {
+    fn held_out(sel: &ModelSelection, min_relative_gain: f64) -> Self {
         ModelSelectionReport {
+            criterion: "held_out_placements".into(),
             candidates: sel
                 .scores
                 .iter()
                 .map(|s| ModelScoreReport {
                     name: s.name.clone(),
                     kinematics: s.kinematics.iter().map(KinParam::to_string).collect(),
+                    predicted_mm: None,
                     held_out_rms_mm: s.held_out_rms_mm,
                     error: s.error.clone(),
                 })
                 .collect(),
             chosen: sel.chosen().name.clone(),
-            held_out_without_mm: sel.without_kinematics_mm(),
-            held_out_with_mm: sel.with_chosen_mm(),
+            kin_prior_scale: None,
+            noise_variance_scale: None,
+            without_mm: sel.without_kinematics_mm(),
+            with_mm: sel.with_chosen_mm(),
+            min_relative_gain,
+        }
+    }
+
+    fn predicted(choice: &PredictedChoice, min_relative_gain: f64) -> Self {
+        ModelSelectionReport {
+            criterion: "predicted_point_error".into(),
+            candidates: choice
+                .scores
+                .iter()
+                .map(|s| ModelScoreReport {
+                    name: s.name.clone(),
+                    kinematics: s.kinematics.iter().map(KinParam::to_string).collect(),
+                    predicted_mm: s.predicted_mm,
+                    held_out_rms_mm: None,
+                    error: s.error.clone(),
+                })
+                .collect(),
+            chosen: choice.chosen().name.clone(),
+            kin_prior_scale: Some(choice.spread.kin_prior_scale),
+            noise_variance_scale: Some(choice.spread.noise_variance_scale),
+            without_mm: choice.scores[0].predicted_mm,
+            with_mm: choice.chosen().predicted_mm,
             min_relative_gain,
         }
     }
 
     pub fn write_text(&self, s: &mut String) -> fmt::Result {
         let mm = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.4}"));
-        writeln!(
-            s,
-            "kinematic model chosen on held-out placements (leave one placement out, RMS of \
-             measured - predicted (y, z), mm; a kinematic model must beat SCP only by {:.0} %):",
-            100.0 * self.min_relative_gain
-        )?;
+        let predicted = self.criterion == "predicted_point_error";
+        if predicted {
+            writeln!(
+                s,
+                "kinematic model chosen by predicted point error (RMS over the campaign's poses \
+                 after the best rigid alignment, mm; a kinematic model must beat SCP only by \
+                 {:.0} %):",
+                100.0 * self.min_relative_gain
+            )?;
+        } else {
+            writeln!(
+                s,
+                "kinematic model chosen on held-out placements (leave one placement out, RMS of \
+                 measured - predicted (y, z), mm; a kinematic model must beat SCP only by {:.0} %):",
+                100.0 * self.min_relative_gain
+            )?;
+        }
         for c in &self.candidates {
             let mark = if c.name == self.chosen { "*" } else { " " };
+            let figure = if predicted {
+                c.predicted_mm
+            } else {
+                c.held_out_rms_mm
+            };
             write!(
                 s,
                 " {mark} {:<22} {:>10} ({} kinematic parameters)",
                 c.name,
-                mm(c.held_out_rms_mm),
+                mm(figure),
                 c.kinematics.len()
             )?;
             match &c.error {
@@ -133,11 +202,19 @@ impl ModelSelectionReport {
                 None => writeln!(s)?,
             }
         }
+        if let (Some(k), Some(v)) = (self.kin_prior_scale, self.noise_variance_scale) {
+            writeln!(
+                s,
+                "the residuals support kinematic errors {k:.2} times the priors and a noise \
+                 variance {v:.2} times the stated"
+            )?;
+        }
         writeln!(
             s,
-            "held-out error: {} mm without kinematic parameters, {} mm with the chosen ones ({})",
-            mm(self.held_out_without_mm),
-            mm(self.held_out_with_mm),
+            "{} error: {} mm without kinematic parameters, {} mm with the chosen ones ({})",
+            if predicted { "predicted" } else { "held-out" },
+            mm(self.without_mm),
+            mm(self.with_mm),
             self.chosen
         )
     }
@@ -203,7 +280,7 @@ pub(super) fn resolve(
             Some(k) => Err(SolveError::KinematicsNone(k.to_string())),
             None => Ok(None),
         },
-        KinematicsMode::Select => {
+        KinematicsMode::Select | KinematicsMode::SelectHeldOut => {
             let mut base = ml_opts.clone();
             base.params.retain(|p| matches!(p, ParamId::Sensor(_)));
             if base.priors.is_none() {
@@ -213,19 +290,29 @@ pub(super) fn resolve(
             if !listed.is_empty() && !candidates.iter().any(|(_, c)| *c == listed) {
                 candidates.push(("scp+listed".to_string(), listed));
             }
-            let selection = select_kinematics(data, &base, &candidates, DEFAULT_MIN_RELATIVE_GAIN)?;
-            base.params.extend(
-                selection
-                    .chosen()
-                    .kinematics
-                    .iter()
-                    .map(|k| ParamId::Kin(*k)),
-            );
+            let (kinematics, report) = if mode == KinematicsMode::SelectHeldOut {
+                let selection =
+                    select_kinematics(data, &base, &candidates, DEFAULT_MIN_RELATIVE_GAIN)?;
+                (
+                    selection.chosen().kinematics.clone(),
+                    ModelSelectionReport::held_out(&selection, DEFAULT_MIN_RELATIVE_GAIN),
+                )
+            } else {
+                let (choice, _) =
+                    choose_by_predicted_error(data, &base, &candidates, DEFAULT_PREDICTED_GAIN)
+                        .map_err(|e| match e {
+                            ChoiceError::Ml(e) => SolveError::Ml(e),
+                            other => SolveError::Choice(other.to_string()),
+                        })?;
+                (
+                    choice.chosen().kinematics.clone(),
+                    ModelSelectionReport::predicted(&choice, DEFAULT_PREDICTED_GAIN),
+                )
+            };
+            base.params
+                .extend(kinematics.iter().map(|k| ParamId::Kin(*k)));
             *ml_opts = base;
-            Ok(Some(ModelSelectionReport::new(
-                &selection,
-                DEFAULT_MIN_RELATIVE_GAIN,
-            )))
+            Ok(Some(report))
         }
     }
 }
@@ -344,10 +431,10 @@ mod tests {
     }
 
     #[test]
-    fn select_reports_the_candidates_and_is_never_worse_than_scp_only() {
+    fn select_held_out_reports_the_candidates_and_is_never_worse_than_scp_only() {
         let d = dataset();
         let opts = SolveOptions {
-            kinematics: KinematicsMode::Select,
+            kinematics: KinematicsMode::SelectHeldOut,
             params: with_kinematics(&d, &["theta5"]),
             ..SolveOptions::default()
         };
@@ -364,10 +451,8 @@ mod tests {
                 "scp+listed"
             ]
         );
-        let (without, with) = (
-            sel.held_out_without_mm.unwrap(),
-            sel.held_out_with_mm.unwrap(),
-        );
+        assert_eq!(sel.criterion, "held_out_placements");
+        let (without, with) = (sel.without_mm.unwrap(), sel.with_mm.unwrap());
         assert!(with <= without, "{with} > {without}");
         let chosen = sel
             .candidates
@@ -380,5 +465,53 @@ mod tests {
         let json = serde_json::to_value(&report).unwrap();
         assert_eq!(json["kinematics_selection"]["chosen"], sel.chosen.as_str());
         assert!(report.to_text().contains("held-out error:"));
+    }
+
+    /// `select` on the seed's wrist-only campaign: every candidate predicted, the chosen one
+    /// the smallest (or SCP only within the margin), the spread reported.
+    #[test]
+    fn select_reports_the_predicted_point_error_of_every_candidate() {
+        let d = dataset();
+        let opts = SolveOptions {
+            kinematics: KinematicsMode::Select,
+            ..SolveOptions::default()
+        };
+        let report = solve(&d, &opts).unwrap().report;
+        let sel = report.kinematics_selection.clone().expect("a selection");
+        assert_eq!(sel.criterion, "predicted_point_error");
+        assert_eq!(sel.candidates.len(), 4);
+        let figures: Vec<f64> = sel
+            .candidates
+            .iter()
+            .map(|c| c.predicted_mm.expect("predicted"))
+            .collect();
+        assert!(sel.candidates.iter().all(|c| c.held_out_rms_mm.is_none()));
+        let with = sel.with_mm.unwrap();
+        let without = sel.without_mm.unwrap();
+        assert_eq!(without, figures[0]);
+        if sel.chosen == "scp" {
+            assert!(figures[1..]
+                .iter()
+                .all(|v| *v >= without * (1.0 - DEFAULT_PREDICTED_GAIN)));
+        } else {
+            assert!(with < without * (1.0 - DEFAULT_PREDICTED_GAIN));
+            assert_eq!(with, figures.iter().copied().fold(f64::INFINITY, f64::min));
+        }
+        assert!(sel.kin_prior_scale.unwrap() > 0.0);
+        assert!(sel.noise_variance_scale.unwrap() > 0.0);
+        let text = report.to_text();
+        assert!(text.contains("chosen by predicted point error"), "{text}");
+        // The seed method refuses both selections.
+        for kinematics in [KinematicsMode::Select, KinematicsMode::SelectHeldOut] {
+            let seed = SolveOptions {
+                method: Method::Seed,
+                kinematics,
+                ..SolveOptions::default()
+            };
+            assert!(matches!(
+                solve(&d, &seed).unwrap_err(),
+                SolveError::MlOnly(_)
+            ));
+        }
     }
 }

@@ -5,8 +5,9 @@
 //! - [`report`]: the report of a solve (`--json`, `result.json`, the text report).
 //! - `select`: which samples take part (the one selection both estimators use).
 //! - `ml`, `seed`: the two estimators' paths from selected samples to a report.
-//! - [`kinematics`]: which kinematic parameters (`none`, `listed`, `select` on held-out
-//!   placements), and the report's prior and model-selection sections.
+//! - [`kinematics`]: which kinematic parameters (`none`, `listed`, `select` by predicted point
+//!   error, `select_held_out` on held-out placements), and the report's prior and
+//!   model-selection sections.
 //!
 //! Pure: no files, no sockets, no async. The caller reads the dataset and writes the outputs.
 
@@ -87,6 +88,8 @@ pub enum SolveError {
     Ml(#[from] MlError),
     #[error("evaluation: {0}")]
     Evaluation(#[from] EvaluationError),
+    #[error("kinematics = select: {0}")]
+    Choice(String),
 }
 
 /// A finished identification.
@@ -127,7 +130,7 @@ pub fn solve_with_poses(
         }
     }
     if opts.method == Method::Seed {
-        if opts.kinematics == KinematicsMode::Select {
+        if opts.kinematics.is_select() {
             return Err(SolveError::MlOnly("kinematics = select"));
         }
         if opts.priors.is_some() {

@@ -65,6 +65,7 @@ impl fmt::Display for ParamId {
 }
 
 pub mod ml;
+pub mod noise_scale;
 pub mod observability;
 pub mod prior;
 pub mod selection;

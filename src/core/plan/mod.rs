@@ -11,6 +11,9 @@
 //!   kinematics of the nominal model (every joint moves).
 //! - [`point_error`]: the predicted point error over a workspace (after the best rigid
 //!   alignment) of any campaign and model, MAP priors included.
+//! - [`model_choice`]: which kinematic parameters a solve identifies, chosen by the point
+//!   error each model is predicted to leave, with the priors' and noise's scale estimated from
+//!   the residuals (empirical Bayes).
 //! - [`whole_arm`]: the `scp-and-kinematics` design minimising it over viewpoint candidates,
 //!   and the campaign size that reaches a target.
 //! - [`point_plan`]: the `scp-and-kinematics` objective inside the planner: the selection
@@ -23,6 +26,7 @@
 //!   the SCP criterion's design space (`scp_design`) and the selection and plan (`prepared`).
 pub mod candidates;
 pub mod design;
+pub mod model_choice;
 pub mod planner;
 pub mod point_error;
 /// Inside the planner (it takes the [`PlanRequest`]); its path kept.

@@ -190,6 +190,87 @@ impl PointErrorModel {
     }
 }
 
+/// What the world is, as opposed to what the estimator assumes: the true spread of the
+/// kinematic parameters as a multiple of their stated prior std, and the true noise variance as
+/// a multiple of the stated one. `{ 1, 1 }`: the estimator's assumptions hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueSpread {
+    /// True kinematic std over the stated prior std (the priors' scale).
+    pub kin_prior_scale: f64,
+    /// True noise variance over the stated (the variance factor the residuals show).
+    pub noise_variance_scale: f64,
+}
+
+impl TrueSpread {
+    pub const AS_STATED: TrueSpread = TrueSpread {
+        kin_prior_scale: 1.0,
+        noise_variance_scale: 1.0,
+    };
+}
+
+impl PointErrorModel {
+    /// [`Self::predicted_rms_mm`] when the estimator's assumptions are off: the estimator
+    /// weighs the data with the stated noise and shrinks with the stated priors, while the
+    /// kinematic parameters are really spread by `truth.kin_prior_scale` times their prior and
+    /// the noise variance is `truth.noise_variance_scale` times the stated one. With
+    /// `I = A_ee + Λ_e` (stated), the estimate's error is
+    /// `ε_e = I⁻¹(J_eᵀn − Λ_e δ_e + A_eh δ_h)`, `ε_h = −δ_h`, so its covariance is
+    /// `I⁻¹(v A_ee + Λ_e T_e Λ_e)I⁻¹` plus the held parameters' part as in
+    /// [`Self::predicted_rms_mm`] with `T_h`; at `{1, 1}` the two agree.
+    pub fn predicted_rms_mm_given(
+        &self,
+        a: &DMatrix<f64>,
+        spec: &ModelSpec,
+        used: &[bool],
+        truth: TrueSpread,
+    ) -> Result<f64, PointErrorError> {
+        let est = self.estimated(spec, used);
+        let e: Vec<usize> = (0..est.len()).filter(|&i| est[i]).collect();
+        let h: Vec<usize> = (0..est.len())
+            .filter(|&i| !est[i] && self.prior_std[i].is_some())
+            .collect();
+        let true_var = |i: usize| -> f64 {
+            match (self.unknowns[i], self.prior_std[i]) {
+                (Unknown::Param(ParamId::Kin(_)), Some(s)) => (truth.kin_prior_scale * s).powi(2),
+                (_, Some(s)) => s * s,
+                // Flat: the estimator's tiny pull towards the start is negligible.
+                (_, None) => 0.0,
+            }
+        };
+        let a_ee = a.select_rows(e.iter()).select_columns(e.iter());
+        let mut info = a_ee.clone();
+        let mut pulled = DMatrix::zeros(e.len(), e.len());
+        for (k, &i) in e.iter().enumerate() {
+            let s = self.prior_std[i].unwrap_or(FLAT_STD);
+            let lambda = 1.0 / (s * s);
+            info[(k, k)] += lambda;
+            pulled[(k, k)] = lambda * lambda * true_var(i);
+        }
+        let cov = invert(&info).ok_or(PointErrorError::Singular)?;
+        let c_ee = &cov * (a_ee * truth.noise_variance_scale + pulled) * &cov;
+        let m_ee = self.m.select_rows(e.iter()).select_columns(e.iter());
+        let mut ms = (&m_ee * &c_ee).trace();
+        if !h.is_empty() {
+            let a_eh = a.select_rows(e.iter()).select_columns(h.iter());
+            let map = -(&cov * a_eh);
+            let (n_e, n_h) = (e.len(), h.len());
+            let mut big = DMatrix::zeros(n_e + n_h, n_h);
+            big.view_mut((0, 0), (n_e, n_h)).copy_from(&map);
+            for k in 0..n_h {
+                big[(n_e + k, k)] = 1.0;
+            }
+            let idx: Vec<usize> = e.iter().chain(h.iter()).copied().collect();
+            let m_all = self.m.select_rows(idx.iter()).select_columns(idx.iter());
+            let t_h = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+                n_h,
+                h.iter().map(|&i| true_var(i)),
+            ));
+            ms += (big.transpose() * m_all * &big * t_h).trace();
+        }
+        Ok(ms.max(0.0).sqrt())
+    }
+}
+
 /// `(PG)ᵀ(PG) / N` for the workspace's points.
 fn workspace_gram(
     state: &MlState,
@@ -258,6 +339,14 @@ pub(super) mod tests {
     use crate::core::plan::viewpoints::{draw_viewpoints, ViewpointContext, ViewpointRanges};
     use crate::core::sim::{SimCell, SimConfig};
     use rand::SeedableRng;
+
+    fn configs_of(views: &[Vec<Vec<f64>>], k: usize) -> Vec<(usize, Vec<f64>)> {
+        views
+            .iter()
+            .enumerate()
+            .flat_map(|(p, v)| v.iter().take(k).map(move |q| (p, q.clone())))
+            .collect()
+    }
 
     /// The simulated cell, its point-error model and seeded whole-arm viewpoints per
     /// placement (shared with `whole_arm`'s tests).
@@ -359,6 +448,53 @@ pub(super) mod tests {
             );
             last = map;
         }
+        // With the assumptions as stated the mismatched prediction is the plain one; a wider
+        // true spread hurts SCP only (its held kinematics) more than MAP, more noise hurts both.
+        let a = model.information(&configs_of(&views, 12)).unwrap();
+        for spec in [&all_kin, &scp] {
+            let plain = model.predicted_rms_mm(&a, spec, &used).unwrap();
+            let given = model
+                .predicted_rms_mm_given(&a, spec, &used, TrueSpread::AS_STATED)
+                .unwrap();
+            assert!((plain - given).abs() < 1e-9 * plain, "{plain} vs {given}");
+            let noisier = TrueSpread {
+                noise_variance_scale: 4.0,
+                ..TrueSpread::AS_STATED
+            };
+            assert!(
+                model
+                    .predicted_rms_mm_given(&a, spec, &used, noisier)
+                    .unwrap()
+                    > given
+            );
+        }
+        let wide = TrueSpread {
+            kin_prior_scale: 3.0,
+            ..TrueSpread::AS_STATED
+        };
+        let grow = |spec: &ModelSpec| {
+            model.predicted_rms_mm_given(&a, spec, &used, wide).unwrap()
+                / model.predicted_rms_mm(&a, spec, &used).unwrap()
+        };
+        assert!(grow(&scp) > 1.5, "{}", grow(&scp));
+        assert!(
+            grow(&all_kin) < grow(&scp),
+            "{} vs {}",
+            grow(&all_kin),
+            grow(&scp)
+        );
+        // A perfect arm (no spread): SCP only predicts better than MAP, which still fits noise.
+        let perfect = TrueSpread {
+            kin_prior_scale: 0.0,
+            ..TrueSpread::AS_STATED
+        };
+        let scp0 = model
+            .predicted_rms_mm_given(&a, &scp, &used, perfect)
+            .unwrap();
+        let map0 = model
+            .predicted_rms_mm_given(&a, &all_kin, &used, perfect)
+            .unwrap();
+        assert!(scp0 < map0, "{scp0} vs {map0}");
         let bad = Workspace {
             configs_rad: vec![],
             points_in_sensor: vec![[0.0; 3]],

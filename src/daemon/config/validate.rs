@@ -36,7 +36,7 @@ impl RawEstimator {
                 ));
             }
         }
-        let map = self.use_priors || self.kinematics == KinematicsMode::Select;
+        let map = self.use_priors || self.kinematics.is_select();
         if map && self.method != Method::Ml {
             let field = if self.use_priors {
                 "use_priors"
