@@ -100,6 +100,15 @@ fn an_arm_off_its_drawing_gets_kinematics_and_an_exact_one_does_not() {
     );
     let scp = c.scores[0].predicted_mm.unwrap();
     assert!(c.chosen().predicted_mm.unwrap() < scp * (1.0 - DEFAULT_PREDICTED_GAIN));
+    // The largest model's own risk on this cell is its prediction (its distance to itself is
+    // 0); SCP only, whose held kinematics are off by up to 0.8 mm, is estimated worse on it.
+    let all = &c.scores[3];
+    let (risk, predicted) = (all.cell_risk_mm.unwrap(), all.predicted_mm.unwrap());
+    assert!(
+        (risk - predicted).abs() < 1e-6 * predicted,
+        "{risk} vs {predicted}"
+    );
+    assert!(c.scores[0].cell_risk_mm.unwrap() > risk, "{:?}", c.scores);
 
     let exact = SimConfig {
         robot_errors: vec![

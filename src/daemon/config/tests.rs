@@ -126,6 +126,14 @@ fn kinematics_priors_and_whole_arm_placements() {
     let p = s.priors.expect("select weighs with the priors");
     assert_eq!(p.length_std_mm, 0.2);
     assert_eq!(p.per_param.get("theta2"), Some(&0.01));
+    // The leave-one-placement-out choice by its name, with the priors too.
+    let held_out = select.replace(
+        "kinematics = \"select\"",
+        "kinematics = \"select_held_out\"",
+    );
+    let s = parse(&held_out, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.kinematics, KinematicsMode::SelectHeldOut);
+    assert!(s.priors.is_some());
 
     let bad = EXAMPLE.replacen(
         "[estimator]\n",
