@@ -12,7 +12,9 @@
 //!     derivatives of the flange pose with respect to every kinematic parameter.
 //!   - [`core::jig`]: the five-string prism jig and the crossing of the laser sheet with it.
 //!   - [`core::five_point`]: the jig's pose in the sensor frame from the five points of one
-//!     profile (the seed's closed form, refined by least squares).
+//!     profile (the seed's closed form, refined by least squares), and the campaign's quality
+//!     gate on it ([`core::five_point::QualityGate`]: engine, `scpcal visibility` and the
+//!     kinematics bench call the same one).
 //!   - [`core::measurement`]: the sensor's measurement model (predicted `(y, z)` per string) with
 //!     its derivatives.
 //!   - [`core::identify`]: the unknowns ([`core::identify::ParamId`]) and the estimators; the
@@ -56,7 +58,8 @@
 //!   [`devices::backoff`]: the one reconnection schedule.
 //!   - [`devices::robot::guard`]: `Guarded<W: RobotWire>`, the robot contract written once
 //!     (limits, readiness, settling, STOP policy, backoff, link statistics) in front of every
-//!     protocol's wire.
+//!     protocol's wire; [`devices::robot::settings`]: the validated settings every link
+//!     shares, below the protocols and `config.rs`.
 //!   - [`devices::robot::line`]: the line protocol (`protocol/robot.md`).
 //!   - [`devices::robot::simple_message`]: ROS-Industrial simple_message to the ABB, Fanuc,
 //!     Motoman and Stäubli server programs (`protocol/simple-message.md`).
@@ -79,7 +82,9 @@
 //!   Universal Robots controller's RTDE server and script sink; [`mock::kuka`]: a KUKA
 //!   controller running the shipped KRL programs, behind EthernetKRL or KUKAVARPROXY; `mock::genicam`: aravis's
 //!   GigE Vision device emulator as a 3D profiler, feature `genicam`; [`mock::gocator`]: an
-//!   LMI Gocator's control, data and health channels).
+//!   LMI Gocator's control, data and health channels; [`mock::follow`]: a robot this process
+//!   does not drive, followed read-only through the daemon's own wire, for `mock-cell
+//!   --sensor-only --follow`).
 //! - [`daemon`]: configuration, campaign engine, persistence, operator interface, service;
 //!   `daemon::job`, the job state machine every interface shows (derived from the engine's
 //!   status); `daemon::plc::modbus`, the cell PLC's Modbus TCP register map
@@ -89,7 +94,9 @@
 //!   [`daemon::verifications`]: every `verify` kept in the state directory, the last one
 //!   being what the PLC interface shows.
 //! - [`cli`]: the commands behind `src/main.rs` (`cli::ctl`: the operator's client, split
-//!   into arguments and dispatch, printing, following the event stream, output).
+//!   into arguments and dispatch, printing, following the event stream, output; `cli::demo`:
+//!   the demo campaign, driven as an operator, as a PLC (`demo/modbus.rs`) or with a bump and
+//!   `verify` (`demo/verify.rs`)).
 //!
 //! Beside the code: `docs/architecture.md` (the floors, the invariants, where to start
 //! reading), `protocol/` (every wire and file format, and `geometry.md`: the frames and

@@ -9,14 +9,11 @@ pub mod config;
 pub mod ctl;
 pub mod daemon;
 pub mod demo;
-mod demo_modbus;
-#[cfg(feature = "opcua")]
-mod demo_opcua;
-pub mod demo_verify;
 pub mod docs;
 pub mod export;
 pub mod gocator_peer;
 pub mod mock_cell;
+pub mod mock_cell_control;
 pub mod plan;
 pub mod simulate;
 pub mod solve;

@@ -124,6 +124,21 @@ pub struct Outcomes {
     pub verifying: bool,
     /// How the last `verify` since the daemon started ended.
     pub verify: Option<Verified>,
+    /// The last scheduled check (`[verify] every` / `at`) since the daemon started.
+    pub scheduled_check: Option<ScheduledCheck>,
+}
+
+/// A scheduled check: when it came due, whether it ran, and why not.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduledCheck {
+    /// When it came due, Unix seconds.
+    pub unix_s: u64,
+    /// It moved the robot and measured (its reply is `verify`).
+    pub ran: bool,
+    /// Why it was skipped, or why the verification it ran failed; `null` when it ran and
+    /// gave a reply.
+    pub reason: Option<String>,
 }
 
 /// A result's key figures: the identified `t_flange_sensor` (mm, degrees, `trans-rz-ry-rx`),
@@ -467,7 +482,17 @@ pub struct History {
     pub active: Option<String>,
     /// Every accepted calibration, newest first.
     pub calibrations: Vec<crate::daemon::records::CalibrationRecord>,
+    /// The active calibration's stored verifications, oldest first (the newest
+    /// [`HISTORY_VERIFICATIONS`]); absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub verifications: Vec<crate::daemon::verifications::VerificationRecord>,
+    /// The trend over all of them (absent with fewer than 3 tested).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verification_trend: Option<crate::core::verify::trend::Trend>,
 }
+
+/// The most verifications a `history` reply lists (the trend uses them all).
+pub const HISTORY_VERIFICATIONS: usize = 100;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -490,7 +515,12 @@ pub struct Taught {
 #[serde(deny_unknown_fields)]
 pub struct Verified {
     pub calibration: String,
+    /// Poses measured (those left out not counted).
     pub poses: usize,
+    /// Poses left out because every reading of them was refused by the quality gate, one
+    /// line each (`pose K: why`); absent when none was.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<String>,
     /// Largest jig-origin deviation from the poses' mean, mm.
     pub max_deviation_mm: f64,
     /// The threshold it was judged against, mm.
@@ -504,6 +534,15 @@ pub struct Verified {
     /// Why there is no `test`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub test_error: Option<String>,
+    /// The trend over every stored verification of this calibration, this one included
+    /// (`core::verify::trend`): the creep rate per component and which are significant.
+    /// Absent with fewer than 3 tested verifications.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trend: Option<Box<crate::core::verify::trend::Trend>>,
+    /// The sensor's internal temperature with its last frame, °C (absent when the sensor
+    /// reports none: only the Gocator link does).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_temperature_c: Option<f64>,
 }
 
 /// `check`: what the devices say where the robot stands; nothing moved. Each item is `null`

@@ -57,9 +57,9 @@ pub struct RawConfig {
     /// When a result is good enough to accept, and `verify`'s threshold.
     #[serde(default)]
     pub acceptance: AcceptanceCriteria,
-    /// `ctl verify`'s statistical test (`core::verify`).
+    /// `ctl verify`'s statistical test (`core::verify`) and the scheduled checks.
     #[serde(default)]
-    pub verify: crate::core::verify::VerifyOptions,
+    pub verify: super::raw_verify::RawVerify,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -185,6 +185,16 @@ pub struct CampaignDefaults {
     pub retakes: u32,
     /// A sample is refused when the two `h1` estimates of its jig pose differ by more, mm.
     pub max_h1_disagreement_mm: f64,
+}
+
+impl CampaignDefaults {
+    /// The quality gate these settings configure (`core::five_point::QualityGate`).
+    pub fn quality_gate(&self) -> crate::core::five_point::QualityGate {
+        crate::core::five_point::QualityGate {
+            retakes: self.retakes,
+            max_h1_disagreement_mm: self.max_h1_disagreement_mm,
+        }
+    }
 }
 
 impl Default for CampaignDefaults {

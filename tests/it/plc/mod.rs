@@ -1,0 +1,10 @@
+//! The PLC side: the Modbus TCP register map, and `pymodbus` driving it.
+
+pub mod modbus;
+pub mod modbus_python;
+#[cfg(feature = "opcua")]
+pub mod opcua;
+pub mod opcua_doc;
+#[cfg(feature = "opcua")]
+pub mod opcua_python;
+pub mod plc_faults;
