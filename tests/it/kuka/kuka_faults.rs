@@ -23,7 +23,6 @@ use scpcal::devices::robot::LinkConfig;
 use scpcal::mock::cell::MockCell;
 use scpcal::mock::kuka::{MockKuka, MockKukaConfig};
 use std::collections::BTreeSet;
-use std::time::Duration;
 
 /// The mock cell's arm at 100 %, deg/s (the daemon moves at 10 %).
 const CELL_SPEED_DEG_S: f64 = 3000.0;
@@ -279,10 +278,10 @@ async fn run_row(path: Path, fault: KukaFault) -> Row {
                 words.iter().any(|w| reason.contains(w)),
                 "{what}: the reason {reason:?} names none of {words:?}"
             );
-            // Nothing moves while paused, and no target went out twice.
+            // Nothing moves while paused, observed at the wire from the pause to the
+            // operator's resume; and no target went out twice.
+            let window = NoMotionWindow::open(&cell, format!("{what}: paused"));
             let moves = cell.robot.counters().moves_received;
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            assert_eq!(cell.robot.counters().moves_received, moves, "{what}");
             assert!(!cell.robot.with_state(|s| s.in_motion()), "{what}");
             let targets = move_targets(&cell);
             for (i, t) in targets.iter().enumerate() {
@@ -293,6 +292,7 @@ async fn run_row(path: Path, fault: KukaFault) -> Row {
             }
             assert!(moves >= moves_at_fault, "{what}");
             fault.off(&cell, &kuka);
+            window.close(&cell);
             control.call(Command::Resume).await.expect("resume");
             let resumed = drive(&mut events, &mut control, &cell).await;
             assert_eq!(resumed, End::Decision, "{what}: after the resume");

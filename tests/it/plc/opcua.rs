@@ -265,12 +265,12 @@ async fn the_documented_address_space_is_the_live_servers() {
         assert_eq!(type_name(value), ty, "{id} live: {value:?}");
     }
     // The document's example, idle: every line's value exactly.
-    let example = crate::opcua_doc::example();
+    let example = crate::plc::opcua_doc::example();
     assert!(example.len() >= 8, "{example:?}");
     let ids: Vec<&str> = example.iter().map(|(id, _)| id.as_str()).collect();
     let live = session.read(&ids).await.expect("the example's nodes read");
     for ((id, want), got) in example.iter().zip(&live) {
-        assert_eq!(&crate::opcua_doc::shown(got), want, "{id}");
+        assert_eq!(&crate::plc::opcua_doc::shown(got), want, "{id}");
     }
     session.close().await;
     daemon.stop().await;
