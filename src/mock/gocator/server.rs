@@ -12,9 +12,9 @@ use crate::devices::sensor::gocator::control::{
     decode_frame, encode_reply, sensor_state, status, Command, ProtocolVersion, SensorInfo, States,
     SystemInfo, MAX_CONTROL_FRAME_LEN,
 };
-use crate::devices::sensor::gocator::data::{
-    indicator, kind, HealthMsg, Indicator, Stamp, StampMsg, MESSAGE_HEAD_LEN,
-};
+use crate::devices::sensor::gocator::data::{Stamp, StampMsg};
+use crate::devices::sensor::gocator::gdp::{kind, MESSAGE_HEAD_LEN};
+use crate::devices::sensor::gocator::health::{indicator, HealthMsg, Indicator};
 use crate::mock::sensor::CrossingSource;
 use bytes::BytesMut;
 use rand::rngs::StdRng;

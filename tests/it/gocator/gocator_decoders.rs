@@ -18,8 +18,12 @@ use scpcal::devices::sensor::gocator::control::{
     SystemInfo, MAX_CONTROL_FRAME_LEN,
 };
 use scpcal::devices::sensor::gocator::data::{
-    decode_body, kind, DataFault, DataMessage, GdpDecoder, GroupAssembler, HealthMsg, Indicator,
-    ProfileKind, ProfileMsg, Stamp, StampMsg, INVALID_16, MAX_DECODED_MESSAGE_LEN,
+    ProfileKind, ProfileMsg, Stamp, StampMsg, INVALID_16,
+};
+use scpcal::devices::sensor::gocator::gdp::{kind, MAX_DECODED_MESSAGE_LEN};
+use scpcal::devices::sensor::gocator::health::{HealthMsg, Indicator};
+use scpcal::devices::sensor::gocator::stream::{
+    decode_body, DataFault, DataMessage, GdpDecoder, GroupAssembler,
 };
 use std::path::Path;
 use tokio_util::codec::Decoder;

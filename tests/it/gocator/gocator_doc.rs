@@ -6,7 +6,7 @@ use scpcal::devices::sensor::gocator::control::{
     decode_frame, parse_i32, parse_timestamp, status, Command, ProtocolVersion, Reply, States,
     MAX_CONTROL_FRAME_LEN,
 };
-use scpcal::devices::sensor::gocator::data::{DataMessage, GdpDecoder, GroupAssembler};
+use scpcal::devices::sensor::gocator::stream::{DataMessage, GdpDecoder, GroupAssembler};
 use scpcal::devices::sensor::gocator::GocatorFrame;
 use tokio_util::codec::Decoder;
 

@@ -10,7 +10,8 @@ use scpcal::core::profile::{
     extract_five_points, render_strings, ExtractionSettings, Profile, ProfileStyle,
 };
 use scpcal::core::testkit::{five_points_of, standard_jig, standard_view};
-use scpcal::devices::sensor::gocator::data::{decode_body, DataMessage, ProfileKind};
+use scpcal::devices::sensor::gocator::data::ProfileKind;
+use scpcal::devices::sensor::gocator::stream::{decode_body, DataMessage};
 use scpcal::devices::sensor::gocator::GocatorFrame;
 use scpcal::mock::gocator::{profile_message, Quantisation};
 

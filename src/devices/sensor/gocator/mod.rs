@@ -2,8 +2,12 @@
 //! (`protocol/gocator.md`): control on TCP 3190, data on 3196, health on 3194, little-endian.
 //!
 //! - [`control`]: command and reply framing, the commands a calibration needs.
-//! - [`data`]: the Gocator Data Protocol of the data and health channels: stamps, profile
-//!   point clouds, uniform profiles, health indicators; grouping by the last-of-group flag.
+//! - [`gdp`]: the Gocator Data Protocol's framing, shared by the data and health channels:
+//!   header, type ids, bounds.
+//! - [`data`]: the data channel's messages: stamps, profile point clouds, uniform profiles.
+//! - [`health`]: the health channel's messages: indicators, temperatures among them.
+//! - [`stream`]: reading either channel: the framing decoder and grouping by the
+//!   last-of-group flag.
 //! - [`frame`]: the Gocator's `X`/`Z` onto the sheet `(y, z)` of `{P}`.
 //! - [`config`]: the `[links.sensor.gocator]` section.
 //! - [`GocatorWire`] (`wire`): the protocol as a [`crate::devices::sensor::link::SensorWire`];
@@ -17,7 +21,10 @@ pub mod config;
 pub mod control;
 pub mod data;
 pub mod frame;
+pub mod gdp;
+pub mod health;
 mod le;
+pub mod stream;
 mod wire;
 
 pub use config::{GocatorAcquisition, GocatorConfig};

@@ -17,8 +17,9 @@ use super::config::{GocatorAcquisition, GocatorConfig};
 use super::control::{
     decode_frame, parse_timestamp, Command, ControlFault, Reply, CONTINUE_ID, MAX_CONTROL_FRAME_LEN,
 };
-use super::data::{indicator, DataFault, DataMessage, GdpDecoder, GdpStats, Group, GroupAssembler};
 use super::frame::GocatorFrame;
+use super::health::indicator;
+use super::stream::{DataFault, DataMessage, GdpDecoder, GdpStats, Group, GroupAssembler};
 use crate::core::profile::Profile;
 use crate::devices::sensor::codec::CodecStats;
 use crate::devices::sensor::link::{
@@ -207,7 +208,7 @@ impl GocatorWire {
             let kinds: Vec<_> = group
                 .other_kinds
                 .iter()
-                .map(|k| super::data::kind::name(*k))
+                .map(|k| super::gdp::kind::name(*k))
                 .collect();
             return Received::Bad(format!(
                 "a data group without a profile message (it carried: {}); set the job's output to a profile",
@@ -252,8 +253,8 @@ impl GocatorWire {
                 }
             };
             enum Got {
-                Data(Option<Result<super::data::Framed, DataFault>>),
-                Health(Option<Result<super::data::Framed, DataFault>>),
+                Data(Option<Result<super::stream::Framed, DataFault>>),
+                Health(Option<Result<super::stream::Framed, DataFault>>),
                 Timeout,
             }
             let got = tokio::select! {

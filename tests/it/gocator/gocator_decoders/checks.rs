@@ -12,8 +12,9 @@ use scpcal::devices::sensor::gocator::control::{
     decode_frame, parse_i32, parse_timestamp, Command, ProtocolVersion, Reply, States, SystemInfo,
     MAX_CONTROL_FRAME_LEN,
 };
-use scpcal::devices::sensor::gocator::data::{
-    decode_body, DataMessage, GdpDecoder, GroupAssembler, MAX_DECODED_MESSAGE_LEN,
+use scpcal::devices::sensor::gocator::gdp::MAX_DECODED_MESSAGE_LEN;
+use scpcal::devices::sensor::gocator::stream::{
+    decode_body, DataMessage, GdpDecoder, GroupAssembler,
 };
 use scpcal::devices::sensor::gocator::GocatorFrame;
 use tokio_util::codec::Decoder;
