@@ -41,6 +41,10 @@ pub const MAX_JOINTS: usize = 32;
 pub const MAX_NAME_CHARS: usize = 64;
 /// Most points in one stored raw profile.
 pub const MAX_RAW_PROFILE_POINTS: usize = 16_384;
+/// The range of a stored sensor temperature, °C: wider than any sensor works in, narrow
+/// enough that centidegrees or kelvin written by mistake are refused.
+pub const MIN_TEMPERATURE_C: f64 = -100.0;
+pub const MAX_TEMPERATURE_C: f64 = 200.0;
 
 /// Why a dataset was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

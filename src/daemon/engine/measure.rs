@@ -16,8 +16,9 @@ use crate::daemon::api::{Event, Phase};
 use crate::daemon::config::Settings;
 use crate::daemon::store::SkippedPose;
 use crate::devices::robot::{MoveTarget, RobotController, RobotError};
+use crate::devices::sensor::link::SensorTemperatures;
 use crate::devices::sensor::{LineSensor, Measurement};
-use crate::format::dataset::{SampleExtras, SampleFile};
+use crate::format::dataset::{SampleExtras, SampleFile, SensorTemperaturesFile};
 use crate::format::journal;
 use crate::solve::SamplePose;
 use tokio::sync::broadcast;
@@ -94,6 +95,9 @@ pub struct Reading {
     /// When the host received the profile, Unix time in seconds (the sensor's own clock has
     /// an arbitrary epoch, `protocol/sensor.md`).
     pub timestamp_unix_s: Option<f64>,
+    /// The temperatures the sensor reported with the frame (the Gocator's last health
+    /// message before it), `None` when it reports none.
+    pub sensor_temperatures: Option<SensorTemperaturesFile>,
 }
 
 /// One trigger, extracted to five points. The `Err` is a device failure (the campaign
@@ -108,10 +112,24 @@ pub async fn read_five_points<R, S: LineSensor>(
         .duration_since(std::time::UNIX_EPOCH)
         .ok()
         .map(|d| d.as_secs_f64());
+    let sensor_temperatures = devices
+        .sensor
+        .last_frame()
+        .and_then(|f| f.temperatures)
+        .and_then(temperatures_file);
     Ok(Reading {
         points: extract(settings, &reading),
         sensor_frame: reading.frame_counter(),
         timestamp_unix_s,
+        sensor_temperatures,
+    })
+}
+
+/// The stored form of a frame's temperatures; `None` when the sensor reported none of them.
+fn temperatures_file(t: SensorTemperatures) -> Option<SensorTemperaturesFile> {
+    (t.internal_c.is_some() || t.laser_c.is_some()).then_some(SensorTemperaturesFile {
+        internal_c: t.internal_c,
+        laser_c: t.laser_c,
     })
 }
 
@@ -194,6 +212,7 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                 let extras = SampleExtras {
                     timestamp: reading.timestamp_unix_s,
                     sensor_frame: Some(reading.sensor_frame),
+                    sensor_temperatures: reading.sensor_temperatures,
                     ..SampleExtras::default()
                 };
                 let placement = cur.record.plan[p].name.clone();

@@ -101,6 +101,7 @@ mod tests {
             },
             timestamp: None,
             sensor_frame: Some(7),
+            sensor_temperatures: None,
             flange_pose_reported: None,
             raw_profile: None,
         }

@@ -112,6 +112,7 @@ impl SampleFile {
             points: PointsFile::from_five_points(&s.points),
             timestamp: extras.timestamp,
             sensor_frame: extras.sensor_frame,
+            sensor_temperatures: extras.sensor_temperatures,
             flange_pose_reported: extras.flange_pose_reported,
             raw_profile: extras.raw_profile,
         }

@@ -94,6 +94,10 @@ pub struct SampleFile {
     /// The sensor's frame counter for the profile.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor_frame: Option<u64>,
+    /// The temperatures the sensor reported with (or just before) the profile, °C; absent
+    /// when the sensor reports none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_temperatures: Option<SensorTemperaturesFile>,
     /// The flange pose the controller reported, `t_base_flange` (mm, degrees).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flange_pose_reported: Option<Pose6>,
@@ -108,10 +112,24 @@ impl SampleFile {
         SampleExtras {
             timestamp: self.timestamp,
             sensor_frame: self.sensor_frame,
+            sensor_temperatures: self.sensor_temperatures,
             flange_pose_reported: self.flange_pose_reported,
             raw_profile: self.raw_profile.clone(),
         }
     }
+}
+
+/// A sensor's temperatures, °C (the Gocator's health channel reports both; each is absent when
+/// the sensor does not report it).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorTemperaturesFile {
+    /// The sensor body / electronics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub internal_c: Option<f64>,
+    /// The laser (projector) module.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub laser_c: Option<f64>,
 }
 
 /// The five crossings `(y, z)` in `{P}`, mm.
@@ -137,6 +155,8 @@ pub struct SampleExtras {
     /// Unix time in seconds (UTC).
     pub timestamp: Option<f64>,
     pub sensor_frame: Option<u64>,
+    /// The sensor's temperatures around the profile, °C.
+    pub sensor_temperatures: Option<SensorTemperaturesFile>,
     /// `t_base_flange` as the controller reported it (mm, degrees).
     pub flange_pose_reported: Option<Pose6>,
     /// `(y, z)` per profile point, `None` for invalid points.

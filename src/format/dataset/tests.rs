@@ -103,11 +103,20 @@ fn round_trip_keeps_everything_including_extras_and_measured_strings() {
     });
     v["samples"][0]["timestamp"] = json!(1_765_620_000.25);
     v["samples"][0]["sensor_frame"] = json!(123_456);
+    v["samples"][0]["sensor_temperatures"] = json!({"internal_c": 42.5});
     v["samples"][0]["flange_pose_reported"] =
         json!({"x": 1000.0, "y": 20.0, "z": 900.0, "rx": 180.0, "ry": 0.0, "rz": 30.0});
     v["samples"][1]["raw_profile"] = json!([[-40.0, 250.0], null, [0.0, 200.0]]);
     let d = parse(&v).unwrap();
     assert_eq!(d.extras.samples[0].sensor_frame, Some(123_456));
+    assert_eq!(
+        d.extras.samples[0].sensor_temperatures,
+        Some(SensorTemperaturesFile {
+            internal_c: Some(42.5),
+            laser_c: None
+        })
+    );
+    assert_eq!(d.extras.samples[1].sensor_temperatures, None);
     assert_eq!(d.extras.samples[1].raw_profile.as_ref().unwrap()[1], None);
     assert_ne!(d.data.jig, Jig::ideal(60.0, 80.0).unwrap());
     let text = d.to_json_string().unwrap();
@@ -376,6 +385,26 @@ fn bad_extras() {
             s
         }),
         &["samples[0].sensor_frame", "expected u64"],
+    );
+    // Centidegrees (the Gocator's wire unit) written by mistake, and a misspelt key.
+    assert_contains(
+        &error_with("/samples/0", {
+            let mut s = valid()["samples"][0].clone();
+            s["sensor_temperatures"] = json!({"internal_c": 4187.0});
+            s
+        }),
+        &[
+            "samples[0].sensor_temperatures.internal_c: expected degrees Celsius",
+            "4187",
+        ],
+    );
+    assert_contains(
+        &error_with("/samples/0", {
+            let mut s = valid()["samples"][0].clone();
+            s["sensor_temperatures"] = json!({"internal": 41.0});
+            s
+        }),
+        &["samples[0].sensor_temperatures", "unknown field `internal`"],
     );
     assert_contains(
         &error_with("/samples/0", {

@@ -5,7 +5,7 @@
 use super::edge::{DatasetFile, SampleFile};
 use super::{
     DatasetError, FORMAT_TAG, MAX_DATASET_BYTES, MAX_JOINTS, MAX_NAME_CHARS,
-    MAX_RAW_PROFILE_POINTS, MAX_SAMPLES,
+    MAX_RAW_PROFILE_POINTS, MAX_SAMPLES, MAX_TEMPERATURE_C, MIN_TEMPERATURE_C,
 };
 use crate::core::identify::prior::PriorError;
 use crate::core::jig::StringId;
@@ -258,6 +258,21 @@ fn check_extras(at: &str, e: &SampleFile) -> Result<(), DatasetError> {
     }
     if let Some(p) = &e.flange_pose_reported {
         finite_pose(&format!("{at}.flange_pose_reported"), p)?;
+    }
+    if let Some(t) = &e.sensor_temperatures {
+        for (name, value) in [("internal_c", t.internal_c), ("laser_c", t.laser_c)] {
+            match value {
+                Some(c)
+                    if !(c.is_finite() && (MIN_TEMPERATURE_C..=MAX_TEMPERATURE_C).contains(&c)) =>
+                {
+                    return Err(DatasetError::field(
+                        format!("{at}.sensor_temperatures.{name}"),
+                        format!("expected degrees Celsius from {MIN_TEMPERATURE_C} to {MAX_TEMPERATURE_C}, got {c}"),
+                    ));
+                }
+                _ => {}
+            }
+        }
     }
     if let Some(profile) = &e.raw_profile {
         if profile.len() > MAX_RAW_PROFILE_POINTS {

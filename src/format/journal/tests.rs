@@ -17,6 +17,7 @@ fn sample(id: &str, q: f64) -> SampleFile {
         },
         timestamp: Some(1765620000.125),
         sensor_frame: Some(40211),
+        sensor_temperatures: None,
         flange_pose_reported: None,
         raw_profile: None,
     }
@@ -114,8 +115,12 @@ fn any_sample() -> impl Strategy<Value = SampleFile> {
         prop::array::uniform10(exact(-32_000..32_000)),
         prop::option::of(exact(0..128_000_000_000)),
         prop::option::of(any::<u64>()),
+        prop::option::of((
+            prop::option::of(exact(-6_400..12_800)),
+            prop::option::of(exact(-6_400..12_800)),
+        )),
     )
-        .prop_map(|(id, joints, p, timestamp, sensor_frame)| {
+        .prop_map(|(id, joints, p, timestamp, sensor_frame, temperatures)| {
             let yz = |i: usize| Yz([p[2 * i], p[2 * i + 1]]);
             SampleFile {
                 placement: id[..1].to_string(),
@@ -130,6 +135,12 @@ fn any_sample() -> impl Strategy<Value = SampleFile> {
                 },
                 timestamp,
                 sensor_frame,
+                sensor_temperatures: temperatures.map(|(internal_c, laser_c)| {
+                    crate::format::dataset::SensorTemperaturesFile {
+                        internal_c,
+                        laser_c,
+                    }
+                }),
                 flange_pose_reported: None,
                 raw_profile: None,
             }
@@ -202,6 +213,13 @@ fn the_documented_example_reads_as_documented() {
     assert_eq!(ids, ["A-01", "A-02", "B-01"]);
     assert_eq!(read.torn.as_ref().map(|t| t.line), Some(5));
     assert!(read.samples[1].flange_pose_reported.is_some());
+    assert_eq!(
+        read.samples[0]
+            .sensor_temperatures
+            .and_then(|t| t.internal_c),
+        Some(41.87)
+    );
+    assert_eq!(read.samples[1].sensor_temperatures, None);
     // Every complete line is a sample the dataset reader accepts as well.
     for s in &read.samples {
         assert_eq!(

@@ -6,3 +6,4 @@ pub mod gocator_doc;
 pub mod gocator_frame;
 pub mod gocator_link;
 pub mod gocator_sdk;
+pub mod gocator_temperatures;

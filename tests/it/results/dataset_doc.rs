@@ -55,6 +55,12 @@ fn protocol_example_parses() {
     let first = &d.extras.samples[0];
     assert!(first.timestamp.is_some() && first.sensor_frame.is_some());
     assert!(first.flange_pose_reported.is_some());
+    let temperatures = first
+        .sensor_temperatures
+        .expect("the example states temperatures");
+    assert_eq!(temperatures.internal_c, Some(41.87));
+    assert_eq!(temperatures.laser_c, Some(39.5));
+    assert_eq!(d.extras.samples[1].sensor_temperatures, None);
     assert_eq!(first.raw_profile.as_ref().map(|p| p[1]), Some(None));
     let again = Dataset::from_json_str(&d.to_json_string().unwrap()).unwrap();
     assert_eq!(again.extras, d.extras);
