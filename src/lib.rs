@@ -53,7 +53,9 @@
 //! - [`export`]: the calibration in controllers' and ROS's own syntax (`protocol/export.md`),
 //!   pure functions of the identified `t_flange_sensor`.
 //! - [`report`]: pure formatting of results: the ML report sections, the SVG picture, the
-//!   verdict against the `[acceptance]` criteria, UTC dates.
+//!   verdict against the `[acceptance]` criteria, UTC dates; [`report::trend_svg`]: the
+//!   trend of a calibration's stored verifications as a picture (`ctl history
+//!   --verifications --svg`).
 //! - [`devices`]: links to the robot controller and the laser sensor, each behind a trait;
 //!   [`devices::backoff`]: the one reconnection schedule.
 //!   - [`devices::robot::guard`]: `Guarded<W: RobotWire>`, the robot contract written once
@@ -92,7 +94,8 @@
 //!   the server behind the cargo feature `opcua`, the `[opcua]` section and the address
 //!   space as data in every build);
 //!   [`daemon::verifications`]: every `verify` kept in the state directory, the last one
-//!   being what the PLC interface shows.
+//!   being what the PLC interface shows; [`daemon::clock`]: the calendar time verifications
+//!   are dated and scheduled checks come due by (the wall clock; a manual one in tests).
 //! - [`cli`]: the commands behind `src/main.rs` (`cli::ctl`: the operator's client, split
 //!   into arguments and dispatch, printing, following the event stream, output; `cli::demo`:
 //!   the demo campaign, driven as an operator, as a PLC (`demo/modbus.rs`) or with a bump and

@@ -53,6 +53,11 @@ pub enum Command {
     /// joints, trigger the sensor once where the robot stands and say whether the jig is
     /// seen. Never moves the robot.
     Check,
+    /// Allow (`allow: true`) or revoke unattended verification motion: whether a scheduled
+    /// check (`[verify] every` / `at`) may move the robot with nobody at the cell. Held in
+    /// memory only: a restarted daemon is back at `[verify] unattended` (false by default).
+    /// Allowing needs the token; revoking never does.
+    Unattended { allow: bool },
 }
 
 impl Command {
@@ -73,6 +78,7 @@ impl Command {
             Command::Teach { .. } => "teach",
             Command::Verify => "verify",
             Command::Check => "check",
+            Command::Unattended { .. } => "unattended",
         }
     }
 
@@ -89,6 +95,7 @@ impl Command {
                 | Command::Abort
                 | Command::Stop
                 | Command::Check
+                | Command::Unattended { allow: false }
         )
     }
 }
@@ -126,6 +133,30 @@ pub struct Outcomes {
     pub verify: Option<Verified>,
     /// The last scheduled check (`[verify] every` / `at`) since the daemon started.
     pub scheduled_check: Option<ScheduledCheck>,
+    /// Whether scheduled checks may move the robot now, and why.
+    pub unattended: UnattendedVerification,
+}
+
+/// Whether unattended verification motion is allowed: a scheduled check that comes due moves
+/// the robot only while `allowed` (and the robot is idle, no campaign under way). The
+/// `unattended` reply and the job's `unattended_verification`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnattendedVerification {
+    pub allowed: bool,
+    /// `config`: as `[verify] unattended` set it at the daemon's start; `command`: the
+    /// `unattended` command (operator port or PLC) set it since.
+    pub source: UnattendedSource,
+    /// When the command set it, Unix seconds; `null` as configured.
+    pub since_unix_s: Option<u64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnattendedSource {
+    #[default]
+    Config,
+    Command,
 }
 
 /// A scheduled check: when it came due, whether it ran, and why not.
@@ -376,6 +407,7 @@ pub enum Reply {
     Taught(Taught),
     Verified(Verified),
     Checked(Box<CheckReport>),
+    Unattended(UnattendedVerification),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -626,6 +658,7 @@ impl Reply {
             Command::Teach { .. } => Reply::Taught(read(result)?),
             Command::Verify => Reply::Verified(read(result)?),
             Command::Check => Reply::Checked(Box::new(read(result)?)),
+            Command::Unattended { .. } => Reply::Unattended(read(result)?),
         })
     }
 }

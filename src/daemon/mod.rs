@@ -1,6 +1,8 @@
 //! The daemon: configuration, the campaign engine, persistence and the operator interface.
 //!
 //! - [`api`]: commands, status, events and errors of the campaign engine.
+//! - [`clock`]: the calendar time verifications are dated and scheduled checks come due by
+//!   (the wall clock; a manual one in tests).
 //! - [`handle`]: the channel between the operator server and the engine.
 //! - [`engine`]: the campaign engine: phases, one pose at a time, retakes, pauses, STOP on
 //!   every abort and fault; the only caller of the robot and sensor links.
@@ -20,6 +22,7 @@
 
 pub mod api;
 pub mod atomic;
+pub mod clock;
 pub mod config;
 pub mod engine;
 pub mod handle;

@@ -3,6 +3,7 @@
 //! lines while running, watchdog pings only while the engine's loop is alive, and on SIGTERM
 //! a bounded shutdown that stops motion and persists the campaign.
 
+use super::clock::Clock;
 use super::config::{self, ConfigError, Settings};
 use super::engine::{Devices, Engine};
 use super::handle::EngineHandle;
@@ -215,6 +216,27 @@ pub async fn run_with_plc(
     plc_listeners: PlcListeners,
     shutdown: watch::Receiver<bool>,
 ) -> Result<(), ServeError> {
+    run_with_clock(
+        settings,
+        config_text,
+        listener,
+        plc_listeners,
+        Clock::wall(),
+        shutdown,
+    )
+    .await
+}
+
+/// [`run_with_plc`] on a clock of the caller's: the tests of scheduled checks drive a
+/// [`Clock::manual`] (the engine's thread never sees a test's paused tokio time).
+pub async fn run_with_clock(
+    settings: Arc<Settings>,
+    config_text: String,
+    listener: tokio::net::TcpListener,
+    plc_listeners: PlcListeners,
+    clock: Clock,
+    shutdown: watch::Receiver<bool>,
+) -> Result<(), ServeError> {
     let PlcListeners {
         modbus: modbus_listener,
         opcua: opcua_listener,
@@ -245,7 +267,8 @@ pub async fn run_with_plc(
         config_text,
         store,
         Devices { robot, sensor },
-    )?;
+    )?
+    .with_clock(clock);
     let heartbeat = engine.heartbeat();
     // Before anything can connect: the campaign found on disk shows at once.
     inbox.status.send_replace(engine.status());

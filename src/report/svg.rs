@@ -58,24 +58,25 @@ pub struct Annotations {
     pub verdict_reasons: Vec<String>,
 }
 
-const WIDTH: f64 = 1000.0;
-const PANEL_HEIGHT: f64 = 260.0;
-const LEFT: f64 = 80.0;
+pub(super) const WIDTH: f64 = 1000.0;
+pub(super) const PANEL_HEIGHT: f64 = 260.0;
+pub(super) const LEFT: f64 = 80.0;
 const RIGHT: f64 = 30.0;
-const TOP: f64 = 70.0;
+pub(super) const TOP: f64 = 70.0;
 /// Room under a panel for the rotated sample ids and the placement names, and above the next
 /// one for its title and legend.
-const GAP: f64 = 125.0;
+pub(super) const GAP: f64 = 125.0;
 const HEADER_LINE: f64 = 18.0;
 const PASS: &str = "#1a7f37";
-const FAIL: &str = "#c62828";
+pub(super) const FAIL: &str = "#c62828";
 const BEFORE: &str = "#d95f02";
 const AFTER: &str = "#1b65b0";
-const STRING_COLOURS: [&str; 5] = ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#a6761d"];
+pub(super) const STRING_COLOURS: [&str; 5] =
+    ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#a6761d"];
 const STRING_NAMES: [&str; 5] = ["A", "B'", "B", "C'", "C"];
 
 /// Text safe for SVG character data and attribute values.
-fn escape(s: &str) -> String {
+pub(super) fn escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
@@ -92,7 +93,7 @@ fn escape(s: &str) -> String {
 }
 
 /// Round numbers for axis ticks: 1, 2 or 5 times a power of ten, about `count` of them.
-fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
+pub(super) fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     let span = hi - lo;
     if !(span.is_finite() && span > 0.0) {
         return vec![lo];
@@ -109,7 +110,7 @@ fn nice_ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     (first..=last).take(50).map(|k| k as f64 * step).collect()
 }
 
-fn fmt_tick(v: f64) -> String {
+pub(super) fn fmt_tick(v: f64) -> String {
     if v == 0.0 {
         return "0".into();
     }
@@ -123,25 +124,25 @@ fn fmt_tick(v: f64) -> String {
 }
 
 /// A panel's data-to-pixel mapping.
-struct Panel {
-    top: f64,
-    x_lo: f64,
-    x_hi: f64,
-    y_lo: f64,
-    y_hi: f64,
-    log_y: bool,
+pub(super) struct Panel {
+    pub(super) top: f64,
+    pub(super) x_lo: f64,
+    pub(super) x_hi: f64,
+    pub(super) y_lo: f64,
+    pub(super) y_hi: f64,
+    pub(super) log_y: bool,
 }
 
 impl Panel {
-    fn width() -> f64 {
+    pub(super) fn width() -> f64 {
         WIDTH - LEFT - RIGHT
     }
 
-    fn x(&self, v: f64) -> f64 {
+    pub(super) fn x(&self, v: f64) -> f64 {
         LEFT + (v - self.x_lo) / (self.x_hi - self.x_lo) * Self::width()
     }
 
-    fn y(&self, v: f64) -> f64 {
+    pub(super) fn y(&self, v: f64) -> f64 {
         let (v, lo, hi) = if self.log_y {
             (v.max(1e-300).log10(), self.y_lo.log10(), self.y_hi.log10())
         } else {
@@ -151,7 +152,7 @@ impl Panel {
         self.top + PANEL_HEIGHT * (1.0 - t)
     }
 
-    fn frame(&self, out: &mut String, title: &str, y_label: &str) {
+    pub(super) fn frame(&self, out: &mut String, title: &str, y_label: &str) {
         let _ = write!(
             out,
             r##"<rect x="{LEFT}" y="{}" width="{}" height="{PANEL_HEIGHT}" fill="#fcfcfc" stroke="#888"/>"##,
@@ -207,7 +208,7 @@ fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
 
 /// A legend right-aligned above the panel whose top edge is at `top`, on the title's line:
 /// never over the data.
-fn legend(out: &mut String, top: f64, items: &[(&str, &str)]) {
+pub(super) fn legend(out: &mut String, top: f64, items: &[(&str, &str)]) {
     let widths: Vec<f64> = items
         .iter()
         .map(|(_, l)| 22.0 + 6.8 * l.chars().count() as f64)

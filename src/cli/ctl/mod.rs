@@ -98,6 +98,10 @@ pub enum CtlCommand {
         /// List the active calibration's stored verifications (and their trend) instead.
         #[arg(long)]
         verifications: bool,
+        /// With `--verifications`: also draw their trend (the estimated SCP change against
+        /// time, its ±2σ band, the limits and the trend test's lines) to this SVG file.
+        #[arg(long, value_name = "FILE.svg", requires = "verifications")]
+        svg: Option<PathBuf>,
     },
     /// Make an earlier accepted calibration active again.
     Rollback { calibration: String },
@@ -110,9 +114,23 @@ pub enum CtlCommand {
     /// the sensor once where the robot stands and say whether the jig is seen (exit 6 when
     /// something is missing). Never moves the robot.
     Check,
+    /// Allow or revoke unattended verification motion: whether a scheduled check (`[verify]
+    /// every` / `at`) may move the robot with nobody at the cell. Held until the daemon
+    /// restarts (then `[verify] unattended` again); `allow` needs the token, `revoke` never.
+    Unattended {
+        #[arg(value_enum)]
+        permission: Permission,
+    },
     /// Live progress of the daemon until interrupted (Ctrl-C), or until the campaign pauses
     /// (exit 4) or fails (exit 5).
     Watch,
+}
+
+/// `ctl unattended`'s argument.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Permission {
+    Allow,
+    Revoke,
 }
 
 impl CtlCommand {
@@ -141,6 +159,9 @@ impl CtlCommand {
             },
             CtlCommand::Verify => Command::Verify,
             CtlCommand::Check => Command::Check,
+            CtlCommand::Unattended { permission } => Command::Unattended {
+                allow: *permission == Permission::Allow,
+            },
             CtlCommand::Watch => return None,
         })
     }
@@ -250,13 +271,14 @@ pub async fn run_with<W: Write>(
     };
     if !args.command.follows() {
         let mut client = connect(addr, &token).await?;
-        let verifications = matches!(
-            args.command,
+        let view = match &args.command {
             CtlCommand::History {
-                verifications: true
-            }
-        );
-        return send(&mut client, &command, args.json, verifications, out).await;
+                verifications: true,
+                svg,
+            } => HistoryView::Verifications { svg: svg.clone() },
+            _ => HistoryView::Calibrations,
+        };
+        return send(&mut client, &command, args.json, &view, out).await;
     }
     // Subscribe first, so that nothing the command sets off is missed.
     let mut subscription = connect(addr, &token).await?.subscribe().await?;
@@ -266,7 +288,14 @@ pub async fn run_with<W: Write>(
     }
     progress.mark_baseline();
     let mut client = connect(addr, &token).await?;
-    send(&mut client, &command, args.json, false, out).await?;
+    send(
+        &mut client,
+        &command,
+        args.json,
+        &HistoryView::Calibrations,
+        out,
+    )
+    .await?;
     follow(
         subscription,
         progress,
@@ -329,12 +358,18 @@ async fn connect(addr: &str, token: &Option<Token>) -> Result<OperatorClient, Ct
         .with_token(token.clone()))
 }
 
+/// What `history` shows: the calibrations, or the verifications (and maybe their plot).
+enum HistoryView {
+    Calibrations,
+    Verifications { svg: Option<PathBuf> },
+}
+
 /// Sends one command and prints the reply; a refusal is printed (with `--json`) and returned.
 async fn send<W: Write>(
     client: &mut OperatorClient,
     command: &Command,
     json: bool,
-    verifications: bool,
+    view: &HistoryView,
     out: &mut Output<W>,
 ) -> Result<(), CtlError> {
     let reply = client
@@ -348,9 +383,15 @@ async fn send<W: Write>(
         command: command.name(),
         message: e.to_string(),
     })?;
+    if let (Reply::History(h), HistoryView::Verifications { svg: Some(path) }) = (&typed, view) {
+        let picture = crate::report::trend_svg::render(&print_verify::trend_figure(h));
+        std::fs::write(path, picture).map_err(|e| {
+            CtlError::Output(io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+        })?;
+    }
     if !json {
-        match &typed {
-            Reply::History(h) if verifications => {
+        match (&typed, view) {
+            (Reply::History(h), HistoryView::Verifications { .. }) => {
                 out.print(&print_verify::format_verifications(h))?
             }
             _ => out.print(&format_reply(command, &typed))?,

@@ -172,3 +172,23 @@ pub fn format_verifications(h: &crate::daemon::api::History) -> String {
     }
     out
 }
+
+/// The trend picture of `ctl history --verifications --svg`: the active calibration's listed
+/// verifications, the limits their newest test was judged by (the configured defaults when
+/// none has a test), and the trend the daemon computed over all of them.
+pub fn trend_figure(h: &crate::daemon::api::History) -> crate::report::trend_svg::TrendFigure {
+    let calibration = h.active.clone().unwrap_or_default();
+    let newest_test = h.verifications.iter().rev().find_map(|r| r.test.as_ref());
+    let defaults = crate::core::verify::VerifyOptions::default();
+    crate::report::trend_svg::TrendFigure {
+        title: format!("scpcal: verifications of {calibration}"),
+        points: crate::daemon::verifications::trend_points(&h.verifications, &calibration),
+        max_translation_change_mm: newest_test.map_or(defaults.max_translation_change_mm, |t| {
+            t.max_translation_change_mm
+        }),
+        max_rotation_change_deg: newest_test.map_or(defaults.max_rotation_change_deg, |t| {
+            t.max_rotation_change_deg
+        }),
+        trend: h.verification_trend.clone(),
+    }
+}

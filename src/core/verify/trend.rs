@@ -33,35 +33,55 @@ pub struct Trend {
     pub creeping: Vec<String>,
 }
 
+/// One component's weighted least-squares line over the series: the change at the first
+/// point's time, the rate per day and the rate's std; `None` where the component has fewer
+/// than two usable points or no spread in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrendLine {
+    /// The line's value at `points[0].unix_s` (mm or degrees).
+    pub at_first: f64,
+    pub rate_per_day: f64,
+    pub rate_std_per_day: f64,
+}
+
+/// Component `i`'s line (`x y z rx ry rz`), weights `1/σ²`; time in days from the first point.
+pub fn line(points: &[TrendPoint], i: usize) -> Option<TrendLine> {
+    let day = 86_400.0;
+    let t0 = points.first()?.unix_s;
+    let (mut sw, mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in points {
+        let s = p.change_std[i];
+        if !(s.is_finite() && s > 0.0) {
+            continue;
+        }
+        let w = 1.0 / (s * s);
+        let t = (p.unix_s - t0) / day;
+        sw += w;
+        st += w * t;
+        sy += w * p.change[i];
+        stt += w * t * t;
+        sty += w * t * p.change[i];
+    }
+    let det = sw * stt - st * st;
+    (det > 0.0 && det.is_finite()).then(|| TrendLine {
+        at_first: (stt * sy - st * sty) / det,
+        rate_per_day: (sw * sty - st * sy) / det,
+        rate_std_per_day: (sw / det).sqrt(),
+    })
+}
+
 /// The trend of `points` at `false_alarm_rate`; `None` with fewer than 3 points or no spread
 /// in time.
 pub fn trend(points: &[TrendPoint], false_alarm_rate: f64) -> Option<Trend> {
     if points.len() < 3 {
         return None;
     }
-    let day = 86_400.0;
-    let t0 = points[0].unix_s;
     let mut rate = [0.0; 6];
     let mut rate_std = [f64::INFINITY; 6];
     for i in 0..6 {
-        let (mut sw, mut st, mut sy, mut stt, mut sty) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for p in points {
-            let s = p.change_std[i];
-            if !(s.is_finite() && s > 0.0) {
-                continue;
-            }
-            let w = 1.0 / (s * s);
-            let t = (p.unix_s - t0) / day;
-            sw += w;
-            st += w * t;
-            sy += w * p.change[i];
-            stt += w * t * t;
-            sty += w * t * p.change[i];
-        }
-        let det = sw * stt - st * st;
-        if det > 0.0 && det.is_finite() {
-            rate[i] = (sw * sty - st * sy) / det;
-            rate_std[i] = (sw / det).sqrt();
+        if let Some(l) = line(points, i) {
+            rate[i] = l.rate_per_day;
+            rate_std[i] = l.rate_std_per_day;
         }
     }
     let tested = rate_std.iter().filter(|s| s.is_finite()).count();
@@ -133,5 +153,20 @@ mod tests {
         let still = trend(&series(0.0, 4), 0.01).unwrap();
         assert!(still.creeping.is_empty(), "{still:?}");
         assert!(trend(&points[..2], 0.01).is_none());
+    }
+
+    #[test]
+    fn the_line_goes_through_an_exact_series() {
+        let points: Vec<TrendPoint> = (0..4)
+            .map(|k| TrendPoint {
+                unix_s: 1.8e9 + k as f64 * 43_200.0,
+                change: [0.1 + 0.05 * k as f64, 0.0, 0.0, 0.0, 0.0, 0.0],
+                change_std: [0.01; 6],
+            })
+            .collect();
+        let l = line(&points, 0).unwrap();
+        assert!((l.at_first - 0.1).abs() < 1e-12, "{l:?}");
+        assert!((l.rate_per_day - 0.1).abs() < 1e-12, "{l:?}");
+        assert!(line(&points[..1], 0).is_none());
     }
 }

@@ -22,6 +22,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         let phase = self.current.as_ref().map(|c| c.record.phase);
         match command {
             Command::Status => Ok(Reply::Status(self.status())),
+            Command::Unattended { allow } => Ok(Reply::Unattended(self.set_unattended(allow))),
             Command::Result { campaign } => {
                 passive_result(self.persist.store(), campaign, self.current.as_ref())
             }

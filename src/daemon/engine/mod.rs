@@ -62,6 +62,7 @@ use super::api::{
     Command, EngineError, Event, Outcomes, Phase, Prediction, Reply, ResultFigures, Status,
     StopDelivery,
 };
+use super::clock::Clock;
 use super::config::Settings;
 use super::handle::{EngineInbox, Request};
 use super::store::{ResultFile, Store, StoreError};
@@ -96,8 +97,11 @@ pub struct Engine<R, S> {
     own_motion: Option<Outstanding>,
     /// The key figures the job state shows (`daemon::job`), kept as they happen.
     outcomes: Outcomes,
-    /// The time stored verifications carry.
-    clock: scheduled::Clock,
+    /// The time stored verifications carry and scheduled checks come due by.
+    clock: Clock,
+    /// The clock's reading when the engine was made: the periodic schedule counts from it
+    /// (not from the loop's start, which a caller cannot observe).
+    started_unix_ms: u64,
 }
 
 /// How often the engine's loop proves it is alive, ms.
@@ -147,7 +151,8 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             active_calibration: None,
             own_motion: None,
             outcomes: Outcomes::default(),
-            clock: scheduled::Clock::start(),
+            clock: Clock::wall(),
+            started_unix_ms: 0,
         };
         // Nothing writes yet: what a killed writer left half-written is nobody's now.
         match super::atomic::remove_stale_temporaries(store.root()) {
@@ -158,6 +163,8 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Err(e) => tracing::warn!("cannot clean up stale temporary files: {e}"),
         }
+        engine.started_unix_ms = engine.clock.unix_ms();
+        engine.outcomes.unattended.allowed = engine.settings.verify_schedule.unattended;
         engine.refresh_active_calibration();
         engine.outcomes.result = latest_result(&store);
         if let Some(id) = store.campaign_ids()?.pop() {
@@ -187,6 +194,14 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
         }
         Ok(engine)
+    }
+
+    /// The engine on `clock` instead of the wall clock (tests drive a manual one: the
+    /// engine's own runtime never sees a test's paused time).
+    pub fn with_clock(mut self, clock: Clock) -> Self {
+        self.started_unix_ms = clock.unix_ms();
+        self.clock = clock;
+        self
     }
 
     /// The counter the engine's loop bumps while it is alive.
@@ -243,7 +258,11 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         tokio::pin!(shutdown);
         self.publish(&inbox);
         let mut beat = tokio::time::interval(HEARTBEAT);
-        let mut schedule = scheduled::Due::start(self.settings.verify_schedule);
+        let mut schedule = scheduled::Due::start(
+            self.settings.verify_schedule,
+            self.clock.clone(),
+            self.started_unix_ms,
+        );
         loop {
             let phase = self.current.as_ref().map(|c| c.record.phase);
             let busy = matches!(

@@ -1,66 +1,43 @@
 //! Scheduled checks (`[verify] every`, `at`): when one comes due the engine runs `verify` on
 //! its own, but only where unattended verification motion is allowed (`[verify] unattended =
-//! true`, never by default), no campaign is under way (a person may be at the jig) and the
-//! robot reads idle and ready. Otherwise the check is skipped: logged, shown in the job's
+//! true`, or the `unattended` command since the start; never by default), no campaign is
+//! under way (a person may be at the jig) and the robot reads idle and ready. Otherwise the check is skipped: logged, shown in the job's
 //! `scheduled_check`, and nothing moves (the robot's state is read, no motion is sent).
 
 use super::{Engine, Reply};
-use crate::daemon::api::{EngineError, ScheduledCheck};
+use crate::daemon::api::{EngineError, ScheduledCheck, UnattendedSource, UnattendedVerification};
+use crate::daemon::clock::Clock;
 use crate::daemon::config::VerifySchedule;
 use crate::devices::robot::RobotController;
 use crate::devices::sensor::LineSensor;
-use tokio::time::{sleep_until, Instant};
+use std::time::Duration;
 
-/// Unix time as the daemon reckons it: the wall clock at its start plus tokio's monotonic
-/// time since (a step of the wall clock does not reorder the verifications; paused-time
-/// tests move it with the scheduled checks).
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Clock {
-    start_unix_ms: u64,
-    start: Instant,
-}
-
-impl Clock {
-    pub(super) fn start() -> Self {
-        Clock {
-            start_unix_ms: (now_unix_s() * 1000.0) as u64,
-            start: Instant::now(),
-        }
-    }
-
-    pub(super) fn unix_ms(&self) -> u64 {
-        self.start_unix_ms + self.start.elapsed().as_millis() as u64
-    }
-}
-
-/// When the next scheduled check is due (tokio time, so paused-time tests drive it): an
-/// instant fixed when the schedule starts and after each check, so the loop's other wake-ups
-/// (the heartbeat) do not push it back.
+/// When the next scheduled check is due, on the daemon's [`Clock`] (so a test's manual clock
+/// drives it): fixed when the schedule starts and after each check, so the loop's other
+/// wake-ups (the heartbeat) do not push it back.
 pub(super) struct Due {
     schedule: VerifySchedule,
-    next: Option<Instant>,
-}
-
-fn now_unix_s() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
+    clock: Clock,
+    /// Unix ms.
+    next: Option<u64>,
 }
 
 impl Due {
-    pub(super) fn start(schedule: VerifySchedule) -> Self {
+    /// The schedule of a daemon started at `started_unix_ms` (the period counts from then).
+    pub(super) fn start(schedule: VerifySchedule, clock: Clock, started_unix_ms: u64) -> Self {
         let mut due = Due {
             schedule,
+            clock,
             next: None,
         };
-        due.ran();
+        due.plan_from(started_unix_ms);
         due
     }
 
     /// Resolves when the next check is due; never when none is scheduled.
     pub(super) async fn wait(&self) {
         match self.next {
-            Some(at) => sleep_until(at).await,
+            Some(at) => self.clock.sleep_until(at).await,
             None => std::future::pending().await,
         }
     }
@@ -68,22 +45,30 @@ impl Due {
     /// The check that came due is being handled (or the schedule starts): the period counts
     /// from now, and a time of day just reached is at least a second away.
     pub(super) fn ran(&mut self) {
-        let now = Instant::now();
+        self.plan_from(self.clock.unix_ms());
+    }
+
+    fn plan_from(&mut self, now: u64) {
         self.next = self
             .schedule
-            .wait(std::time::Duration::ZERO, now_unix_s())
-            .map(|w| now + w.max(std::time::Duration::from_secs(1)));
+            .wait(Duration::ZERO, now as f64 / 1000.0)
+            .map(|w| now + w.max(Duration::from_secs(1)).as_millis() as u64);
     }
 }
 
 impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// Why the check that came due must not move the robot, or `None` when it may.
     pub(super) async fn scheduled_refusal(&mut self) -> Option<String> {
-        if !self.settings.verify_schedule.unattended {
-            return Some(
-                "unattended verification motion is not allowed ([verify] unattended = false)"
+        let permission = &self.outcomes.unattended;
+        if !permission.allowed {
+            return Some(match permission.source {
+                UnattendedSource::Config => "unattended verification motion is not allowed \
+                     ([verify] unattended = false, and no `unattended` command allowed it)"
                     .into(),
-            );
+                UnattendedSource::Command => {
+                    "unattended verification motion was revoked (the `unattended` command)".into()
+                }
+            });
         }
         if let Some(c) = self
             .current
@@ -106,10 +91,26 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         }
     }
 
+    /// The `unattended` command: allows or revokes unattended verification motion until the
+    /// next command or the daemon's restart (never persisted: a restart is back at the
+    /// configuration, so it never leaves motion allowed that the file does not allow).
+    pub(super) fn set_unattended(&mut self, allow: bool) -> UnattendedVerification {
+        tracing::warn!(
+            "unattended verification motion {} by command",
+            if allow { "allowed" } else { "revoked" }
+        );
+        self.outcomes.unattended = UnattendedVerification {
+            allowed: allow,
+            source: UnattendedSource::Command,
+            since_unix_s: Some(self.clock.unix_ms() / 1000),
+        };
+        self.outcomes.unattended.clone()
+    }
+
     pub(super) fn scheduled_skipped(&mut self, reason: String) {
         tracing::warn!("scheduled verify skipped: {reason}");
         self.outcomes.scheduled_check = Some(ScheduledCheck {
-            unix_s: now_unix_s() as u64,
+            unix_s: self.clock.unix_ms() / 1000,
             ran: false,
             reason: Some(reason),
         });
@@ -133,7 +134,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
         };
         self.outcomes.scheduled_check = Some(ScheduledCheck {
-            unix_s: now_unix_s() as u64,
+            unix_s: self.clock.unix_ms() / 1000,
             ran: true,
             reason,
         });

@@ -199,10 +199,14 @@ pub enum JobCommand {
     Stop,
     Resume,
     Verify,
+    /// Scheduled checks may move the robot unattended (`unattended` with `allow: true`).
+    AllowUnattended,
+    /// They may not (`unattended` with `allow: false`).
+    RevokeUnattended,
 }
 
 impl JobCommand {
-    pub const ALL: [JobCommand; 8] = [
+    pub const ALL: [JobCommand; 10] = [
         JobCommand::Start,
         JobCommand::JigMoved,
         JobCommand::Accept,
@@ -211,6 +215,8 @@ impl JobCommand {
         JobCommand::Stop,
         JobCommand::Resume,
         JobCommand::Verify,
+        JobCommand::AllowUnattended,
+        JobCommand::RevokeUnattended,
     ];
 
     pub fn name(self) -> &'static str {
@@ -223,6 +229,8 @@ impl JobCommand {
             JobCommand::Stop => "stop",
             JobCommand::Resume => "resume",
             JobCommand::Verify => "verify",
+            JobCommand::AllowUnattended => "allow_unattended",
+            JobCommand::RevokeUnattended => "revoke_unattended",
         }
     }
 
@@ -238,6 +246,8 @@ impl JobCommand {
             JobCommand::Stop => Command::Stop,
             JobCommand::Resume => Command::Resume,
             JobCommand::Verify => Command::Verify,
+            JobCommand::AllowUnattended => Command::Unattended { allow: true },
+            JobCommand::RevokeUnattended => Command::Unattended { allow: false },
         }
     }
 }
@@ -305,6 +315,10 @@ pub struct Job {
     /// or skipped and why. Absent before the first.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scheduled_check: Option<crate::daemon::api::ScheduledCheck>,
+    /// Whether a scheduled check may move the robot with nobody at the cell, and who said
+    /// so (`[verify] unattended`, or the `unattended` command since the start).
+    #[serde(default)]
+    pub unattended_verification: crate::daemon::api::UnattendedVerification,
 }
 
 impl Job {
@@ -383,6 +397,7 @@ impl Job {
             }),
             verify: outcomes.verify.clone(),
             scheduled_check: outcomes.scheduled_check.clone(),
+            unattended_verification: outcomes.unattended.clone(),
         }
     }
 
@@ -395,7 +410,12 @@ impl Job {
             JobState::Idle | JobState::Done | JobState::Aborted
         ) || (self.state == JobState::Error && !self.resumable);
         match command {
-            JobCommand::Abort | JobCommand::Stop => true,
+            // A permission, not a motion: it may change in any state (it only matters when
+            // a scheduled check comes due).
+            JobCommand::Abort
+            | JobCommand::Stop
+            | JobCommand::AllowUnattended
+            | JobCommand::RevokeUnattended => true,
             JobCommand::Start | JobCommand::Verify => idle_like,
             JobCommand::JigMoved => self.state == JobState::WaitingForJig,
             // A failing result is refused here as the engine refuses it: forcing it is for a

@@ -40,6 +40,7 @@ fn status(phase: Option<Phase>, verdict: Option<Outcome>) -> Status {
             verifying: false,
             verify: None,
             scheduled_check: None,
+            unattended: Default::default(),
         }),
     }
 }
@@ -103,9 +104,12 @@ fn a_failing_result_is_decided_but_not_acceptable() {
 fn commands_fit_their_states_and_stopping_always_fits() {
     let allowed = |phase: Option<Phase>| {
         let job = Job::of(&status(phase, Some(Outcome::Pass)));
+        // The unattended permission fits every state (asserted below).
+        let permission = [JobCommand::AllowUnattended, JobCommand::RevokeUnattended];
+        assert!(permission.iter().all(|c| job.allows(*c)), "{phase:?}");
         JobCommand::ALL
             .into_iter()
-            .filter(|c| job.allows(*c))
+            .filter(|c| job.allows(*c) && !permission.contains(c))
             .map(JobCommand::name)
             .collect::<Vec<_>>()
     };

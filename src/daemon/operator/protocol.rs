@@ -12,9 +12,23 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// Every `cmd` the server knows, in the order `protocol/operator.md` lists them.
-pub const COMMAND_NAMES: [&str; 15] = [
-    "status", "start", "continue", "abort", "stop", "resume", "result", "accept", "reject",
-    "history", "rollback", "teach", "verify", "check", SUBSCRIBE,
+pub const COMMAND_NAMES: [&str; 16] = [
+    "status",
+    "start",
+    "continue",
+    "abort",
+    "stop",
+    "resume",
+    "result",
+    "accept",
+    "reject",
+    "history",
+    "rollback",
+    "teach",
+    "verify",
+    "check",
+    "unattended",
+    SUBSCRIBE,
 ];
 
 /// The one request that is not an engine command: it turns the connection into an event stream.

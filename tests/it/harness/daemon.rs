@@ -6,6 +6,7 @@
 //! hundred milliseconds rather than seconds.
 
 use scpcal::daemon::api::{Command, Event, Phase, Status};
+use scpcal::daemon::clock::Clock;
 use scpcal::daemon::config::{RawCampaign, RawConfig, RawPlacement, Settings};
 use scpcal::daemon::operator::protocol::StreamLine;
 use scpcal::daemon::operator::{OperatorClient, OperatorConfig, Subscription};
@@ -169,6 +170,35 @@ impl Daemon {
         let addr = listener.local_addr().expect("addr");
         let (stop, stop_rx) = watch::channel(false);
         let task = tokio::spawn(service::run_on(settings, text, listener, stop_rx));
+        Daemon {
+            addr,
+            state_dir,
+            stop,
+            task,
+        }
+    }
+
+    /// [`Daemon::start`] with the engine on `clock` (a [`Clock::manual`] the test moves: the
+    /// scheduled checks come due by it, the verifications are dated by it). No PLC listener.
+    pub async fn start_with_clock(raw: RawConfig, clock: Clock) -> Daemon {
+        let text = toml::to_string(&raw).expect("config serialises");
+        let state_dir = raw.state.directory.clone();
+        let settings = Arc::new(
+            Settings::from_raw(raw).unwrap_or_else(|(path, m)| panic!("config: {path}: {m}")),
+        );
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        let (stop, stop_rx) = watch::channel(false);
+        let task = tokio::spawn(service::run_with_clock(
+            settings,
+            text,
+            listener,
+            service::PlcListeners::default(),
+            clock,
+            stop_rx,
+        ));
         Daemon {
             addr,
             state_dir,

@@ -289,6 +289,11 @@ impl EngineSide {
                 "warnings": [],
                 "ok": true,
             })),
+            Command::Unattended { allow } => Ok(json!({
+                "allowed": allow,
+                "source": "command",
+                "since_unix_s": 1_797_603_100u64,
+            })),
         }
     }
 

@@ -58,6 +58,7 @@ async fn ctl_prints_status_and_results_for_people_and_json_for_scripts() {
         server.addr,
         CtlCommand::History {
             verifications: false,
+            svg: None,
         },
     );
     args.json = true;

@@ -55,6 +55,7 @@ const EXAMPLES: &[Example] = &[
     whole("reply:verify"),
     whole("reply:abort"),
     whole("reply:check"),
+    whole("reply:unattended"),
     whole("reply:stop"),
     whole("reply:subscribe"),
     whole("error:unauthorized"),
@@ -414,6 +415,8 @@ async fn live_lines() -> Live {
     op.ask(&mut live, "rollback", json!({"calibration": calibration}))
         .await;
     op.ask(&mut live, "verify", json!({})).await;
+    op.ask(&mut live, "unattended", json!({"allow": true}))
+        .await;
 
     // A second campaign is rejected, a third aborted (the jig back at the first placement).
     assert!(cell.move_jig_to(0));

@@ -2,6 +2,7 @@
 
 pub mod modbus;
 pub mod modbus_python;
+pub mod modbus_unattended;
 #[cfg(feature = "opcua")]
 pub mod opcua;
 pub mod opcua_doc;

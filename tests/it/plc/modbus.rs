@@ -79,7 +79,7 @@ impl PlcDaemon {
 }
 
 /// Reads the registers every 20 ms until `want` holds (a PLC's cycle).
-async fn wait_for(plc: &mut JobClient, what: &str, want: impl Fn(&Inputs) -> bool) -> Inputs {
+pub async fn wait_for(plc: &mut JobClient, what: &str, want: impl Fn(&Inputs) -> bool) -> Inputs {
     let deadline = tokio::time::Instant::now() + PATIENCE;
     loop {
         let inputs = plc.read().await.expect("registers");

@@ -68,6 +68,8 @@ pub mod flag {
     pub const SENSOR_READY: u16 = 1 << 4;
     pub const CALIBRATION_ACTIVE: u16 = 1 << 5;
     pub const VERIFYING: u16 = 1 << 6;
+    /// Scheduled checks may move the robot unattended (`[verify] unattended` or command 9).
+    pub const UNATTENDED_VERIFICATION: u16 = 1 << 7;
 }
 
 /// A command's number in holding register `command`.
@@ -81,6 +83,8 @@ pub fn command_of(code: u16) -> Option<JobCommand> {
         6 => JobCommand::Stop,
         7 => JobCommand::Resume,
         8 => JobCommand::Verify,
+        9 => JobCommand::AllowUnattended,
+        10 => JobCommand::RevokeUnattended,
         _ => return None,
     })
 }
@@ -95,6 +99,8 @@ pub fn code_of(command: JobCommand) -> u16 {
         JobCommand::Stop => 6,
         JobCommand::Resume => 7,
         JobCommand::Verify => 8,
+        JobCommand::AllowUnattended => 9,
+        JobCommand::RevokeUnattended => 10,
     }
 }
 
@@ -346,6 +352,10 @@ impl Handshake {
         flag_if(status.sensor == "connected", flag::SENSOR_READY);
         flag_if(job.calibration.is_some(), flag::CALIBRATION_ACTIVE);
         flag_if(job.step == Some(Step::Verifying), flag::VERIFYING);
+        flag_if(
+            job.unattended_verification.allowed,
+            flag::UNATTENDED_VERIFICATION,
+        );
         set(ir::FLAGS, flags);
         set(
             ir::STEP,

@@ -141,6 +141,10 @@ pub fn variables(job: &Job, now_unix_s: u64) -> Vec<(&'static str, NodeValue)> {
         ),
         ("Scpcal.Job.Resumable", NodeValue::Boolean(job.resumable)),
         ("Scpcal.Job.Reason", text(job.reason.as_deref())),
+        (
+            "Scpcal.Job.UnattendedVerification",
+            NodeValue::Boolean(job.unattended_verification.allowed),
+        ),
     ];
     let result = job.result.as_ref();
     v.push((
@@ -242,7 +246,7 @@ pub struct MethodSpec {
 }
 
 /// Every method. `Start`'s `Campaign` may be `""`: the default campaign.
-pub const METHODS: [MethodSpec; 8] = [
+pub const METHODS: [MethodSpec; 10] = [
     MethodSpec {
         node_id: "Scpcal.Start",
         command: JobCommand::Start,
@@ -288,6 +292,18 @@ pub const METHODS: [MethodSpec; 8] = [
     MethodSpec {
         node_id: "Scpcal.Verify",
         command: JobCommand::Verify,
+        inputs: &[],
+        outputs: &[],
+    },
+    MethodSpec {
+        node_id: "Scpcal.AllowUnattendedVerification",
+        command: JobCommand::AllowUnattended,
+        inputs: &[],
+        outputs: &[],
+    },
+    MethodSpec {
+        node_id: "Scpcal.RevokeUnattendedVerification",
+        command: JobCommand::RevokeUnattended,
         inputs: &[],
         outputs: &[],
     },
