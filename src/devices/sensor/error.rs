@@ -32,7 +32,7 @@ pub enum SensorError {
         #[source]
         source: std::io::Error,
     },
-    #[error("no new measurement from the sensor at {address} after {attempts} triggers of {timeout_ms} ms each: {missed} unanswered, {lost} link losses, {repeated} repeated frames")]
+    #[error("no new measurement from the sensor at {address} after {attempts} triggers of {timeout_ms} ms each: {missed} unanswered, {lost} link losses, {repeated} repeated frames, {stale} stale frames")]
     NoMeasurement {
         address: String,
         attempts: u32,
@@ -40,6 +40,8 @@ pub enum SensorError {
         missed: u32,
         lost: u32,
         repeated: u32,
+        /// Frames acquired before the trigger (a sensor sending only old frames).
+        stale: u32,
     },
     #[error("the sensor at {address} answered a {expected} trigger with a {got} message: its mode does not match the link's `mode`")]
     WrongReply {

@@ -258,7 +258,10 @@ impl<W: SensorWire> SensorLink<W> {
                 }
                 Received::Pong { .. } | Received::Unrelated => {}
                 Received::Frame { stamp, frame } => match judge(&stamp, window, &mut self.frames) {
-                    Freshness::Stale => self.stats.stale_replies += 1,
+                    Freshness::Stale => {
+                        call.stale += 1;
+                        self.stats.stale_replies += 1;
+                    }
                     Freshness::Repeated => {
                         call.repeated += 1;
                         self.stats.repeated_frames += 1;

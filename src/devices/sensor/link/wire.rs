@@ -172,6 +172,9 @@ pub struct FailedCall {
     pub rejected: u32,
     /// Frames whose index was not after the last accepted one.
     pub repeated: u32,
+    /// Frames acquired before the call's first trigger (late, held back, sent again with
+    /// their old stamp), taken while waiting for an answer.
+    pub stale: u32,
     /// The reason of the last bad frame.
     pub last_rejection: Option<String>,
 }
@@ -236,6 +239,7 @@ pub trait SensorWire: Send {
             missed: call.missed,
             lost: call.lost,
             repeated: call.repeated,
+            stale: call.stale,
         }
     }
 }
