@@ -14,7 +14,7 @@
 //! - after the fault clears, `resume` runs the campaign to its decision.
 //!
 //! The table is printed and written to `target/gocator-fault-table.md`; the README's fault
-//! section carries it.
+//! section carries its rows, and the test fails when a row there differs from what ran.
 
 use crate::harness::*;
 use scpcal::core::jig::StringId;
@@ -306,4 +306,13 @@ async fn every_gocator_fault_in_a_campaign_pauses_or_is_ridden_out_and_resumes()
         failures.len()
     );
     assert_eq!(rows.len(), FAULTS.len());
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"))
+        .expect("README.md");
+    for r in &rows {
+        let line = format!("| {} | {} |", r.fault.name(), r.outcome);
+        assert!(
+            readme.lines().any(|l| l == line),
+            "README.md's Gocator fault rows lack `{line}` (target/gocator-fault-table.md)"
+        );
+    }
 }
