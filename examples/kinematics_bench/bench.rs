@@ -46,12 +46,15 @@ pub(crate) struct Sources {
     pub(crate) robot_errors: bool,
     pub(crate) jig_errors: bool,
     pub(crate) noise: bool,
+    /// The sensor's true noise over the stated (`--misspec`'s 1.5).
+    pub(crate) noise_factor: f64,
 }
 
 pub(crate) const ALL_SOURCES: Sources = Sources {
     robot_errors: true,
     jig_errors: true,
     noise: true,
+    noise_factor: 1.0,
 };
 
 pub(crate) fn cell_with(seed: u64, sources: Sources) -> SimCell {
@@ -65,6 +68,7 @@ pub(crate) fn cell_with(seed: u64, sources: Sources) -> SimCell {
         },
         ..SimConfig::default()
     };
+    config.sensor_sigma_mm *= sources.noise_factor;
     if !sources.noise {
         config.sensor_sigma_mm = 0.0;
         config.joint_sigma_deg = 0.0;

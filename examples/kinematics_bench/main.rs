@@ -18,7 +18,9 @@
 //!
 //! `cargo run --release --example kinematics_bench [-- --cells N]` (default 5 cells, seeds 1..=N);
 //! `-- --decompose N --repeats R`: the planned campaign's prediction against R noise draws;
-//! `-- --study N`: its prediction as the viewpoint ranges widen and the candidates grow.
+//! `-- --study N`: its prediction as the viewpoint ranges widen and the candidates grow;
+//! `-- --quantile N`: the plan's 90 % quantile against one measured campaign per cell;
+//! `-- --misspec N`: planned campaigns solved with wrong priors, measured with wrong noise.
 
 use nalgebra::Point3;
 use rand::rngs::StdRng;
@@ -57,6 +59,7 @@ fn decompose(seed: u64, repeats: u64) {
         robot_errors,
         jig_errors,
         noise,
+        noise_factor: 1.0,
     };
     println!("== cell {seed}: the planned 6x15 prediction by source (MAP all DH + jig) ==");
     for (label, sources) in [
@@ -212,7 +215,149 @@ fn study(cells: u64) {
     }
 }
 
+/// `--quantile N`: on cells 1..=N, the planned campaign's prefixes (3 x 5, 3 x 15, 6 x 15 of
+/// the 6 x 15 design, as the plan's curve lists them) measured once each (MAP all DH + jig),
+/// against the curve's mean and 90 % quantile: the stated 90 % should hold on 90 % of cells.
+fn quantile_check(cells: u64) {
+    let sizes = [(3usize, 5usize), (3, 15), (6, 15)];
+    let mut hits = [0usize; 3];
+    let mut mean_hits = [0usize; 3];
+    println!("cell | measured / mean / p90 mm for 3x5 | 3x15 | 6x15");
+    for seed in 1..=cells {
+        let b = Bench::new(seed);
+        let planned = plan_campaign(&b);
+        let mut row = Vec::new();
+        for (i, &(pp, k)) in sizes.iter().enumerate() {
+            let poses: Vec<Vec<Vec<f64>>> = planned.poses[..pp]
+                .iter()
+                .map(|v| v[..k].to_vec())
+                .collect();
+            let data = b.dataset(&poses, seed * 23 + (100 * pp + k) as u64);
+            let measured = b.solved_mm(&data, &map_all(&b.cell.robot_nominal, true));
+            let c = planned
+                .design
+                .curve
+                .iter()
+                .find(|c| c.placements == pp && c.poses_per_placement == k)
+                .copied()
+                .expect("the curve lists every prefix");
+            hits[i] += usize::from(measured <= c.p90_mm);
+            mean_hits[i] += usize::from(measured <= c.predicted_mm);
+            row.push(format!(
+                "{measured:.3} / {:.3} / {:.3}",
+                c.predicted_mm, c.p90_mm
+            ));
+        }
+        println!("{seed:>4} | {}", row.join(" | "));
+    }
+    for (i, (pp, k)) in sizes.iter().enumerate() {
+        println!(
+            "{pp}x{k}: measured at or under the stated 90 % on {} of {cells} cells ({:.0} %), under the mean on {}",
+            hits[i],
+            100.0 * hits[i] as f64 / cells as f64,
+            mean_hits[i]
+        );
+    }
+}
+
+/// `--misspec N`: planned campaigns (3 x 15 and 6 x 15 of the 6 x 15 design, planned with the
+/// right priors and noise) solved with the kinematic priors half and twice the right ones, and
+/// measured on the same cell with 1.5 times the stated sensor noise: the held-out error's growth.
+fn misspec_planned(cells: u64) {
+    let scaled = |f: f64| {
+        let p = priors();
+        PriorOptions {
+            angle_std_deg: p.angle_std_deg * f,
+            length_std_mm: p.length_std_mm * f,
+            ..p
+        }
+    };
+    let with_priors = |robot: &RobotModel, f: f64| MlOptions {
+        priors: Some(scaled(f)),
+        ..map_all(robot, true)
+    };
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let sizes = [(3usize, 15usize), (6, 15)];
+    let mut cols = vec![vec![Vec::new(); 4]; sizes.len()];
+    println!("cell PxK | right priors | x0.5 | x2 | noise 1.5x (variance factor)");
+    for seed in 1..=cells {
+        let b = Bench::new(seed);
+        let noisy = Bench::with(
+            seed,
+            Sources {
+                noise_factor: 1.5,
+                ..ALL_SOURCES
+            },
+        );
+        let planned = plan_campaign(&b);
+        let robot = &b.cell.robot_nominal;
+        for (i, &(pp, k)) in sizes.iter().enumerate() {
+            let poses: Vec<Vec<Vec<f64>>> = planned.poses[..pp]
+                .iter()
+                .map(|v| v[..k].to_vec())
+                .collect();
+            let s = seed * 29 + (100 * pp + k) as u64;
+            let data = b.dataset(&poses, s);
+            let v: Vec<f64> = [1.0, 0.5, 2.0]
+                .iter()
+                .map(|&f| b.solved_mm(&data, &with_priors(robot, f)))
+                .collect();
+            let noisy_data = noisy.dataset(&poses, s);
+            let (n, vf) = match ml::solve(&noisy_data, &map_all(robot, true)) {
+                Ok(sol) => (
+                    noisy.held_out_mm(&sol.state.robot, &sol.state.t_flange_sensor),
+                    sol.variance_factor,
+                ),
+                Err(_) => (f64::NAN, f64::NAN),
+            };
+            println!(
+                "{seed:>4} {pp}x{k} | {:.3} | {:.3} | {:.3} | {n:.3} ({vf:.2})",
+                v[0], v[1], v[2]
+            );
+            for (c, x) in cols[i].iter_mut().zip([v[0], v[1], v[2], n]) {
+                c.push(x);
+            }
+        }
+    }
+    for (i, (pp, k)) in sizes.iter().enumerate() {
+        let c = &cols[i];
+        let growth = |j: usize| 100.0 * (rms(&c[j]) / rms(&c[0]) - 1.0);
+        let worst = |j: usize| {
+            c[j].iter()
+                .zip(&c[0])
+                .map(|(v, x)| v / x)
+                .fold(0.0f64, f64::max)
+        };
+        println!(
+            "planned {pp}x{k}, RMS over {cells} cells: right {:.3} mm | priors x0.5 {:+.0} % (worst cell x{:.2}) | x2 {:+.0} % (worst x{:.2}) | noise 1.5x {:+.0} % (worst x{:.2})",
+            rms(&c[0]),
+            growth(1),
+            worst(1),
+            growth(2),
+            worst(2),
+            growth(3),
+            worst(3)
+        );
+    }
+}
+
 fn main() {
+    if let Some(cells) = std::env::args()
+        .skip_while(|a| a != "--misspec")
+        .nth(1)
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        misspec_planned(cells);
+        return;
+    }
+    if let Some(cells) = std::env::args()
+        .skip_while(|a| a != "--quantile")
+        .nth(1)
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        quantile_check(cells);
+        return;
+    }
     if let Some(cells) = std::env::args()
         .skip_while(|a| a != "--study")
         .nth(1)
@@ -309,8 +454,8 @@ fn main() {
         planned_predicted.push(predicted);
         if let Some(c) = d.needed_for(0.10) {
             println!(
-                "plan: {} placements x {} poses predicted to reach 0.10 mm ({:.3} mm)",
-                c.placements, c.poses_per_placement, c.predicted_mm
+                "plan: {} placements x {} poses predicted to reach 0.10 mm at 90 % ({:.3} mm, mean {:.3})",
+                c.placements, c.poses_per_placement, c.p90_mm, c.predicted_mm
             );
         } else {
             println!("plan: no campaign up to 6 x 15 is predicted to reach 0.10 mm");

@@ -227,22 +227,32 @@ pub fn to_text(f: &PlanFile) -> String {
         let _ = writeln!(
             s,
             "\npredicted point error over the workspace ({} poses x {} sheet points, RMS after \
-             the best rigid alignment): {:.3} mm with the SCP and every DH parameter (MAP), \
-             {:.3} mm with the SCP only",
-            e.workspace_poses, e.workspace_points_per_pose, e.predicted_mm, e.scp_only_mm
+             the best rigid alignment): {:.3} mm with the SCP and every DH parameter (MAP) \
+             on average over cells{}, {:.3} mm with the SCP only",
+            e.workspace_poses,
+            e.workspace_points_per_pose,
+            e.predicted_mm,
+            e.p90_mm.map_or(String::new(), |q| format!(
+                ", {q:.3} mm or better on 90 % of cells"
+            )),
+            e.scp_only_mm
         );
         match (e.target_point_error_mm, &e.needed) {
             (Some(t), Some(n)) => {
                 let _ = writeln!(
                     s,
-                    "  target {t} mm: reached with {} placements x {} poses ({:.3} mm predicted)",
-                    n.placements, n.poses_per_placement, n.predicted_mm
+                    "  target {t} mm at 90 % confidence: reached with {} placements x {} poses \
+                     ({:.3} mm or better on 90 % of cells, {:.3} mm on average)",
+                    n.placements,
+                    n.poses_per_placement,
+                    n.p90_mm.unwrap_or(n.predicted_mm),
+                    n.predicted_mm
                 );
             }
             (Some(t), None) => {
                 let _ = writeln!(
                     s,
-                    "  target {t} mm: not reached by this plan's placements and poses"
+                    "  target {t} mm: not reached at 90 % confidence by this plan's placements and poses"
                 );
             }
             (None, _) => {}

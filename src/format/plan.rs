@@ -60,13 +60,16 @@ pub struct PointErrorEntry {
     pub workspace_from_box: usize,
     #[serde(default)]
     pub workspace_box_drawn: usize,
-    /// The whole plan.
+    /// The whole plan: the mean over cells drawn from the priors.
     pub predicted_mm: f64,
+    /// Its 90 % quantile over cells (absent in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p90_mm: Option<f64>,
     /// The same poses with only the SCP identified.
     pub scp_only_mm: f64,
     pub target_point_error_mm: Option<f64>,
-    /// The smallest campaign predicted to reach the target (`null`: none up to this plan's
-    /// size, or no target).
+    /// The smallest campaign predicted to reach the target at 90 % confidence (`null`: none
+    /// up to this plan's size, or no target).
     pub needed: Option<CampaignSizeEntry>,
     /// The first `placements` placements with the first `poses_per_placement` poses each (in
     /// the order the design chose them).
@@ -79,6 +82,9 @@ pub struct CampaignSizeEntry {
     pub placements: usize,
     pub poses_per_placement: usize,
     pub predicted_mm: f64,
+    /// The 90 % quantile over cells (absent in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p90_mm: Option<f64>,
 }
 
 impl From<&crate::core::plan::whole_arm::CampaignSize> for CampaignSizeEntry {
@@ -87,6 +93,7 @@ impl From<&crate::core::plan::whole_arm::CampaignSize> for CampaignSizeEntry {
             placements: c.placements,
             poses_per_placement: c.poses_per_placement,
             predicted_mm: c.predicted_mm,
+            p90_mm: Some(c.p90_mm),
         }
     }
 }
@@ -274,6 +281,7 @@ impl PlanFile {
                 workspace_from_box: e.workspace_from_box,
                 workspace_box_drawn: e.workspace_box_drawn,
                 predicted_mm: e.predicted_mm,
+                p90_mm: Some(e.p90_mm),
                 scp_only_mm: e.scp_only_mm,
                 target_point_error_mm: e.target_mm,
                 needed: e.needed.as_ref().map(CampaignSizeEntry::from),
@@ -311,8 +319,19 @@ impl PlanFile {
             let finite = [e.predicted_mm, e.scp_only_mm]
                 .into_iter()
                 .chain(e.target_point_error_mm)
-                .chain(e.needed.iter().map(|c| c.predicted_mm))
-                .chain(e.curve.iter().map(|c| c.predicted_mm))
+                .chain(e.p90_mm)
+                .chain(
+                    e.needed
+                        .iter()
+                        .flat_map(|c| [Some(c.predicted_mm), c.p90_mm])
+                        .flatten(),
+                )
+                .chain(
+                    e.curve
+                        .iter()
+                        .flat_map(|c| [Some(c.predicted_mm), c.p90_mm])
+                        .flatten(),
+                )
                 .all(f64::is_finite);
             if !finite {
                 return Err(PlanFileError::Json(

@@ -11,6 +11,8 @@
 //!   kinematics of the nominal model (every joint moves).
 //! - [`point_error`]: the predicted point error over a workspace (after the best rigid
 //!   alignment) of any campaign and model, MAP priors included.
+//! - [`point_error_quantile`]: its 90 % quantile over cells drawn from the priors (and noise
+//!   draws), the figure `scpcal plan` states a target is reached at.
 //! - [`model_choice`]: which kinematic parameters a solve identifies, chosen by the point
 //!   error each model is predicted to leave, with the priors' and noise's scale estimated from
 //!   the residuals (empirical Bayes).
@@ -29,6 +31,7 @@ pub mod design;
 pub mod model_choice;
 pub mod planner;
 pub mod point_error;
+pub mod point_error_quantile;
 /// Inside the planner (it takes the [`PlanRequest`]); its path kept.
 pub use planner::point_plan;
 pub mod predict;

@@ -72,7 +72,7 @@ pub struct PointErrorModel {
 }
 
 /// Flat parameters get this much std (mm, or radians at 1 m): far weaker than any data.
-const FLAT_STD: f64 = 1e4;
+pub(super) const FLAT_STD: f64 = 1e4;
 
 impl PointErrorModel {
     /// `state` holds the nominal robot, SCP and jig and each placement's jig pose.
@@ -133,7 +133,7 @@ impl PointErrorModel {
         .matrix)
     }
 
-    fn estimated(&self, spec: &ModelSpec, used: &[bool]) -> Vec<bool> {
+    pub(super) fn estimated(&self, spec: &ModelSpec, used: &[bool]) -> Vec<bool> {
         self.unknowns
             .iter()
             .map(|u| match u {

@@ -2,7 +2,8 @@
 //! ([`super::viewpoints`]) per placement, choose the poses that minimise the predicted point
 //! error over the workspace ([`super::point_error`]) of a MAP estimate of the SCP, every
 //! kinematic parameter and (optionally) the jig geometry; then say how many placements and
-//! poses reach a target.
+//! poses reach a target at 90 % confidence over cells drawn from the priors
+//! ([`super::point_error_quantile`]).
 //!
 //! Selection: greedy, round-robin over the placements (one pose per placement per round, so
 //! every placement gets its quota), each pick the candidate with the largest predicted
@@ -19,7 +20,10 @@ use nalgebra::DMatrix;
 pub struct CampaignSize {
     pub placements: usize,
     pub poses_per_placement: usize,
+    /// The mean over cells drawn from the priors (and noise draws), mm.
     pub predicted_mm: f64,
+    /// The 90 % quantile over the same: nine cells of ten do at least this well, mm.
+    pub p90_mm: f64,
 }
 
 /// The design's outcome.
@@ -34,11 +38,11 @@ pub struct WholeArmDesign {
 
 impl WholeArmDesign {
     /// The smallest campaign (fewest poses in all, then fewest placements) predicted to reach
-    /// `target_mm`.
+    /// `target_mm` at 90 % confidence (its `p90_mm`).
     pub fn needed_for(&self, target_mm: f64) -> Option<CampaignSize> {
         self.curve
             .iter()
-            .filter(|c| c.predicted_mm <= target_mm)
+            .filter(|c| c.p90_mm <= target_mm)
             .min_by_key(|c| (c.placements * c.poses_per_placement, c.placements))
             .copied()
     }
@@ -179,10 +183,12 @@ pub fn curve(
                 *u = true;
             }
             let predicted_mm = model.predicted_rms_mm(&a, spec, &used_pp)?;
+            let p90_mm = model.predicted_p90_mm(&a, spec, &used_pp)?;
             curve.push(CampaignSize {
                 placements: pp,
                 poses_per_placement: k,
                 predicted_mm,
+                p90_mm,
             });
         }
     }
@@ -234,7 +240,11 @@ mod tests {
             "{} vs {naive}",
             last.predicted_mm
         );
-        assert!(d.needed_for(last.predicted_mm).is_some());
+        assert!(last.p90_mm > last.predicted_mm);
+        assert!(d.needed_for(last.p90_mm).is_some());
+        assert!(d
+            .needed_for(last.predicted_mm)
+            .is_none_or(|c| c.p90_mm <= last.predicted_mm));
         assert!(d.needed_for(0.0).is_none());
     }
 }

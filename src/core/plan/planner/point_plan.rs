@@ -2,7 +2,8 @@
 //! predicted point error over the workspace the configuration names ([`super::super::point_error`],
 //! greedy as in [`super::super::whole_arm`]) of a MAP estimate of the SCP and every DH parameter (and
 //! the jig's holes when the jig is estimated), not a sum of variances of unlike parameters;
-//! and the plan says how many placements and poses reach `target_point_error_mm`.
+//! and the plan says how many placements and poses reach `target_point_error_mm` at 90 %
+//! confidence over cells drawn from the priors ([`super::super::point_error_quantile`]).
 //!
 //! The workspace is a list of joint readings where the cell scans: `[plan]
 //! workspace_poses_deg`, and the reachable scan poses drawn in `[plan.workspace_box]`
@@ -30,11 +31,13 @@ pub struct PointErrorPlan {
     /// Predicted RMS point error over the workspace after the best rigid alignment, the whole
     /// plan, SCP and every DH parameter (MAP) identified.
     pub predicted_mm: f64,
+    /// Its 90 % quantile over cells drawn from the priors (and noise draws).
+    pub p90_mm: f64,
     /// The same with only the SCP identified.
     pub scp_only_mm: f64,
     pub target_mm: Option<f64>,
     /// The smallest campaign (fewest poses, then placements) of the curve predicted to reach
-    /// the target; `None` without a target or when the plan's size does not reach it.
+    /// the target at 90 % confidence (its `p90_mm`); `None` without a target or when the plan's size does not reach it.
     pub needed: Option<CampaignSize>,
     /// The first `p` placements with the first `k` poses each (fixed ones, then the chosen
     /// ones in the order they were chosen).
@@ -173,6 +176,7 @@ impl PointErrorSetup {
         let a = self.model.information(&configs)?;
         let used = vec![true; fixed.len()];
         let predicted_mm = self.model.predicted_rms_mm(&a, &self.spec, &used)?;
+        let p90_mm = self.model.predicted_p90_mm(&a, &self.spec, &used)?;
         let scp_only = ModelSpec {
             params: ParamId::SENSOR_ALL.to_vec(),
             estimate_jig_geometry: self.spec.estimate_jig_geometry,
@@ -185,7 +189,7 @@ impl PointErrorSetup {
         let needed = target_mm.and_then(|t| {
             curve
                 .iter()
-                .filter(|c| c.predicted_mm <= t)
+                .filter(|c| c.p90_mm <= t)
                 .min_by_key(|c| (c.placements * c.poses_per_placement, c.placements))
                 .copied()
         });
@@ -196,6 +200,7 @@ impl PointErrorSetup {
             workspace_from_box: w.from_box,
             workspace_box_drawn: w.box_drawn,
             predicted_mm,
+            p90_mm,
             scp_only_mm,
             target_mm,
             needed,

@@ -183,10 +183,18 @@ fn whole_arm_plan_predicts_the_point_error_and_the_campaign_it_takes() {
             |q| (q[0] - r.taught_rad[0]).abs() > 1e-3 || (q[1] - r.taught_rad[1]).abs() > 1e-3
         ));
     }
-    req.options.target_point_error_mm = Some(last.predicted_mm);
+    assert!(pe.p90_mm > pe.predicted_mm, "a quantile above the mean");
+    req.options.target_point_error_mm = Some(last.p90_mm);
     let again = plan_again(&req);
-    let needed = again.needed.expect("the plan's own figure is reachable");
-    assert!(needed.predicted_mm <= last.predicted_mm);
+    let needed = again
+        .needed
+        .expect("the plan's own 90 % figure is reachable");
+    assert!(needed.p90_mm <= last.p90_mm);
+    // The mean is not a promise: a target at the plan's mean is not reached at 90 %.
+    req.options.target_point_error_mm = Some(last.predicted_mm);
+    assert!(plan_again(&req)
+        .needed
+        .is_none_or(|n| n.p90_mm <= last.predicted_mm));
     req.options.target_point_error_mm = Some(-1.0);
     assert!(matches!(super::plan(&req), Err(PlanError::Options(_))));
 }
