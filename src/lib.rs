@@ -37,7 +37,8 @@
 //!     robot, jig and sensor) that every estimator takes.
 //!   - [`core::fov`]: the sensor's field of view and the checks of a view against it.
 //!   - [`core::plan`]: pose planning, including whole-arm viewpoints (`viewpoints`), the
-//!     predicted point error over a workspace (`point_error`), the design minimising it
+//!     predicted point error over a workspace (`point_error`) and its 90 % quantile over
+//!     arms drawn from the priors (`point_error_quantile`), the design minimising it
 //!     (`whole_arm`), the planner's `scp-and-kinematics` objective built on them
 //!     (`planner::point_plan`) and its workspace as a box in the base frame (`workspace`).
 //!   - [`core::verify`]: `ctl verify` as a statistical test: the SCP change since the
