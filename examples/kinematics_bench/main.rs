@@ -24,7 +24,7 @@
 
 use nalgebra::Point3;
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use scpcal::core::align::rigid_aligned_rms;
 use scpcal::core::data::{CalibrationData, Sample};
 use scpcal::core::five_point::QualityGate;
@@ -39,10 +39,11 @@ use scpcal::core::point::{point_in_base, CellCalibration};
 use scpcal::core::pose::Iso3;
 use scpcal::core::profile::ReportedPoints;
 use scpcal::core::profile::{label_reported_points, ExtractionSettings};
-use scpcal::core::robot::{DhJointDeg, RobotModel};
-use scpcal::core::sim::{PlacementConfig, SimCell, SimConfig};
+use scpcal::core::robot::RobotModel;
+use scpcal::core::sim::SimCell;
 
 mod bench;
+mod cell;
 mod estimators;
 
 use bench::*;
