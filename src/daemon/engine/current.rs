@@ -117,6 +117,18 @@ impl Current {
         self.dataset.extras.samples.push(extras);
     }
 
+    /// Takes back the last sample, `id`, whose journal line did not reach the disk (`pending`):
+    /// the pose is then measured again, as one never measured.
+    pub fn drop_unsaved(&mut self, id: &str) {
+        let samples = &mut self.dataset.data.samples;
+        if samples.last().is_some_and(|s| s.id == id) {
+            samples.pop();
+            let n = samples.len();
+            self.dataset.extras.samples.truncate(n);
+            self.poses.truncate(n);
+        }
+    }
+
     /// Records a sample's jig pose as the gate found it (the list may be short after a
     /// restart: samples read back have none).
     pub fn push_pose(&mut self, pose: SamplePose) {

@@ -90,6 +90,9 @@ pub enum StepError {
     Encode { id: String, message: String },
     #[error("cannot {what}: {source}")]
     Persist { what: String, source: PersistError },
+    /// A sample's journal line that did not reach the disk (`pending`).
+    #[error("cannot save {what} to the journal: {error}")]
+    Flush { what: String, error: String },
     /// A pause whose record could not be written either.
     #[error("{pause}; cannot persist the campaign: {source}")]
     PauseNotPersisted { pause: String, source: PersistError },

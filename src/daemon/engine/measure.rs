@@ -1,12 +1,13 @@
 //! The measuring step: move to a pose, trigger, extract the five points, pass the quality
-//! gate, append the sample to the campaign's journal (`protocol/journal.md`) before the next
-//! move; and what a pose that keeps failing the gate
-//! leads to.
+//! gate, append the sample to the campaign's journal (`protocol/journal.md`), its flush left
+//! to run behind the next move (`pending`: the sample is reported once it is on disk); and
+//! what a pose that keeps failing the gate leads to.
 
 use super::current::Current;
 use super::error::{Fault, GateRefusal, StepError};
 use super::health::{DeviceHealth, Health};
 use super::motion::{after_failed_settle, move_may_be_on_its_way, stop_with_retry, Outstanding};
+use super::pending::{Flushed, Pending};
 use super::persist::Persist;
 use super::{Devices, Next};
 use crate::core::data::Sample;
@@ -145,10 +146,12 @@ pub fn gate(
 }
 
 /// Where a measured pose goes: the store (through the blocking pool) and the event stream.
-#[derive(Clone, Copy)]
 pub struct Outputs<'a> {
     pub persist: &'a Persist,
     pub events: &'a broadcast::Sender<Event>,
+    /// The flush of the previous sample's journal line, if it may still be running: this
+    /// pose's line is appended after it ends.
+    pub previous: Option<Flushed>,
 }
 
 /// Measures pose `k` of the current placement: retakes up to the configured count (each one
@@ -163,7 +166,11 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
     own: &mut Option<Outstanding>,
     k: usize,
 ) -> Result<Next, StepError> {
-    let Outputs { persist, events } = out;
+    let Outputs {
+        persist,
+        events,
+        previous,
+    } = out;
     let p = cur.record.placement;
     let id = cur.record.sample_id(p, k);
     let q = cur.record.plan[p].poses_deg[k].clone();
@@ -202,20 +209,27 @@ pub async fn measure_pose<R: RobotController, S: LineSensor>(
                     id: id.clone(),
                     message: e.to_string(),
                 })?;
-                // One line appended and flushed: the cost does not grow with the campaign.
+                // The previous line first: the journal holds the samples in their order, and
+                // a sample is appended only after every earlier one is on disk.
+                if let Some(previous) = previous {
+                    previous.await.map_err(|e| StepError::Flush {
+                        what: "the previous sample".into(),
+                        error: e,
+                    })?;
+                }
+                // One line appended and flushed (the cost does not grow with the campaign),
+                // the flush running while the robot moves to the next pose.
                 let campaign = cur.record.id.clone();
-                persist
-                    .write(move |store| store.append_sample(&campaign, &line))
-                    .await
-                    .map_err(StepError::persist(format!("save sample {id}")))?;
+                let flushed = persist.start(move |store| store.append_sample(&campaign, &line));
                 cur.push_sample(sample, extras);
                 cur.push_pose(pose);
-                return Ok(Next::Announce(Event::Sample {
+                let event = Event::Sample {
                     campaign: cur.record.id.clone(),
-                    id,
+                    id: id.clone(),
                     samples: cur.dataset.data.samples.len(),
                     planned: cur.record.planned(),
-                }));
+                };
+                return Ok(Next::Saving(Pending { id, event, flushed }));
             }
             Err(reason) => {
                 last_reason = reason.to_string();

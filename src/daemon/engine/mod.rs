@@ -3,9 +3,10 @@
 //! A campaign goes preflight → (measuring → waiting for the jig)* → identifying → awaiting
 //! decision → accepted | rejected, and can be paused (a fault), aborted (operator) or found
 //! interrupted (the daemon died). Every transition is written to `campaign.json` before it is
-//! announced, and every sample appended to the journal (`samples.jsonl`) before the next move,
-//! so the disk always holds at least what was reported; `dataset.json` is written once, when
-//! the identification starts.
+//! announced, and every sample appended to the journal (`samples.jsonl`) and flushed before
+//! it is announced (the flush runs while the robot moves to the next pose: [`pending`]), so
+//! the disk always holds at least what was reported; `dataset.json` is written once, when the
+//! identification starts.
 //!
 //! Safety rules of the campaign, enforced here (the robot link's own contract, limits,
 //! readiness, settling and the STOP policy, is the robot guard's, `devices/robot/guard`):
@@ -33,7 +34,7 @@
 //! run on their own; `check` (devices read, one trigger, no
 //! motion); [`motion`], the motion the daemon may have outstanding and the STOP it asks the
 //! guard for; [`persist`], every store write on the blocking
-//! pool; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
+//! pool; [`pending`], the sample flushed behind the next move; [`error`], why a step stops; `current`, the campaign in memory and its decisions.
 
 mod check;
 pub use check::ambiguity_warning;
@@ -44,6 +45,7 @@ pub mod error;
 pub mod health;
 mod measure;
 pub mod motion;
+pub mod pending;
 pub mod persist;
 mod predict;
 mod preflight;
@@ -56,8 +58,9 @@ mod verify;
 use self::current::Current;
 use self::health::{DeviceHealth, Health};
 use self::motion::{Outstanding, StopReport, STOP_RETRY_WINDOW};
+use self::pending::Pending;
 use self::persist::Persist;
-use self::race::{identify_job, race, Passive, Raced};
+use self::race::{identify_job, race, race_flushing, Flushing, Passive, Raced};
 use super::api::{
     Command, EngineError, Event, Outcomes, Phase, Prediction, Reply, ResultFigures, Status,
     StopDelivery,
@@ -94,6 +97,9 @@ pub struct Engine<R, S> {
     active_calibration: Option<String>,
     /// A motion the daemon commanded that may still be going on (see [`motion`]).
     own_motion: Option<Outstanding>,
+    /// The last sample of `current`, while its journal line is being flushed ([`pending`]):
+    /// not counted in the status nor announced yet.
+    pending: Option<Pending>,
     /// The key figures the job state shows (`daemon::job`), kept as they happen.
     outcomes: Outcomes,
     /// The time stored verifications carry.
@@ -119,8 +125,10 @@ fn phase_name(p: Phase) -> String {
 /// What a unit of work leads to.
 enum Next {
     Stay,
-    /// Something happened that subscribers are told of (a sample saved, a pose skipped).
+    /// Something happened that subscribers are told of (a pose skipped).
     Announce(Event),
+    /// A sample appended to the journal, its flush under way ([`pending`]).
+    Saving(Pending),
     Phase(Phase, Option<String>),
     Identified(Box<ResultFile>),
 }
@@ -146,6 +154,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             heartbeat: Arc::new(AtomicU64::new(0)),
             active_calibration: None,
             own_motion: None,
+            pending: None,
             outcomes: Outcomes::default(),
             clock: scheduled::Clock::start(),
         };
@@ -200,9 +209,32 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         Status {
             robot: self.health.robot.to_string(),
             sensor: self.health.sensor.to_string(),
-            campaign: self.current.as_ref().map(|c| c.status()),
+            campaign: self.current.as_ref().map(|c| shown(c, &self.pending)),
             active_calibration: self.active_calibration.clone(),
             outcomes: Box::new(self.outcomes.clone()),
+        }
+    }
+
+    /// Waits for the flush of the pending sample ([`pending`]) and announces it; if it failed,
+    /// takes the sample back (its pose is measured again) and says why.
+    async fn settle_pending(&mut self, inbox: &EngineInbox) -> Result<(), String> {
+        let Some(pending) = self.pending.take() else {
+            return Ok(());
+        };
+        match pending.flushed.await {
+            Ok(()) => {
+                self.announce(pending.event, inbox);
+                Ok(())
+            }
+            Err(error) => {
+                if let Some(cur) = self.current.as_mut() {
+                    cur.drop_unsaved(&pending.id);
+                }
+                Err(format!(
+                    "cannot save sample {} to the journal: {error}; resume measures it again",
+                    pending.id
+                ))
+            }
         }
     }
 
@@ -329,6 +361,9 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         } else {
             None
         };
+        if let Err(e) = self.settle_pending(inbox).await {
+            tracing::error!("{e}");
+        }
         if let Some(c) = self.current.as_mut() {
             let was = c.record.phase;
             if matches!(
@@ -354,6 +389,21 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
     /// One unit of campaign work (a preflight, one pose, an identification), raced against
     /// the command queue. Returns when the unit is done or an abort cancelled it.
     async fn work(&mut self, inbox: &mut EngineInbox) {
+        let Some(cur) = self.current.as_ref() else {
+            return;
+        };
+        // Only the next pose's measurement runs while the last sample is flushed: anything
+        // else builds on the samples on disk, or reports them.
+        let next_measures = cur.record.phase == Phase::Measuring
+            && !cur.needs_plan(&self.settings)
+            && !cur.needs_prediction(&self.settings)
+            && cur.next_pose().is_some();
+        if !next_measures {
+            if let Err(reason) = self.settle_pending(inbox).await {
+                self.transition(Phase::Paused, Some(reason), inbox).await;
+                return;
+            }
+        }
         let Some(cur) = self.current.as_mut() else {
             return;
         };
@@ -364,7 +414,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             status: Status {
                 robot: self.health.robot.to_string(),
                 sensor: self.health.sensor.to_string(),
-                campaign: Some(cur.status()),
+                campaign: Some(shown(cur, &self.pending)),
                 active_calibration: self.active_calibration.clone(),
                 outcomes: Box::new(self.outcomes.clone()),
             },
@@ -390,6 +440,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             }
             Phase::Measuring => match cur.next_pose() {
                 Some(k) => {
+                    let previous = self.pending.as_ref().map(|p| p.flushed.clone());
                     let step = measure::measure_pose(
                         &mut self.devices,
                         health,
@@ -397,12 +448,18 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
                         measure::Outputs {
                             persist,
                             events: &inbox.events,
+                            previous,
                         },
                         cur,
                         own,
                         k,
                     );
-                    race(step, &mut inbox.commands, &passive).await
+                    let flushing = Flushing {
+                        pending: &mut self.pending,
+                        events: &inbox.events,
+                        status: &inbox.status,
+                    };
+                    race_flushing(step, &mut inbox.commands, &passive, Some(flushing)).await
                 }
                 None => Raced::Done(Ok(measure::end_of_placement(cur))),
             },
@@ -413,14 +470,32 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             _ => return,
         };
         match outcome {
-            Raced::Done(Ok(next)) => self.apply(next, inbox).await,
+            Raced::Done(Ok(next)) => match self.settle_pending(inbox).await {
+                Ok(()) => self.apply(next, inbox).await,
+                Err(reason) => {
+                    // Only a new sample's step ends well after a failed flush: it waited for it.
+                    if let Next::Saving(unsaved) = next {
+                        self.pending = Some(unsaved);
+                    }
+                    self.transition(Phase::Paused, Some(reason), inbox).await
+                }
+            },
             Raced::Done(Err(reason)) => {
-                self.transition(Phase::Paused, Some(reason.to_string()), inbox)
-                    .await
+                let reason = match self.settle_pending(inbox).await {
+                    Ok(()) => reason.to_string(),
+                    // The step failed on that flush: the settle names the sample.
+                    Err(unsaved) if matches!(reason, error::StepError::Flush { .. }) => unsaved,
+                    Err(unsaved) => format!("{reason}; {unsaved}"),
+                };
+                self.transition(Phase::Paused, Some(reason), inbox).await
             }
             Raced::Abort(req) => {
-                // The step was dropped above (inside `race`); stop whatever motion it started.
+                // The step was dropped above (inside `race`); stop whatever motion it started,
+                // then wait for the last sample's flush.
                 let stop = self.stop_robot(inbox).await;
+                if let Err(e) = self.settle_pending(inbox).await {
+                    tracing::error!("{e}");
+                }
                 self.transition(
                     Phase::Aborted,
                     Some("aborted by the operator".into()),
@@ -432,14 +507,18 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
             Raced::Stop(req) => {
                 let was = self.current.as_ref().map(|c| c.record.phase);
                 let stop = self.stop_robot(inbox).await;
+                let unsaved = self.settle_pending(inbox).await.err();
                 let reason = format!(
-                    "stopped by the operator while {} ({stop}); resume to go on",
-                    was.map(phase_name).unwrap_or_default()
+                    "stopped by the operator while {} ({stop}); {}resume to go on",
+                    was.map(phase_name).unwrap_or_default(),
+                    unsaved.map(|e| format!("{e}; ")).unwrap_or_default()
                 );
                 self.transition(Phase::Paused, Some(reason), inbox).await;
                 let _ = req.reply.send(Ok(Reply::stopped(delivery(&stop), true)));
             }
-            Raced::Closed => {}
+            Raced::Closed => {
+                let _ = self.settle_pending(inbox).await;
+            }
         }
         self.publish(inbox);
         self.announce_new_prediction(prediction_before, inbox);
@@ -468,6 +547,7 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         match next {
             Next::Stay => {}
             Next::Announce(event) => self.announce(event, inbox),
+            Next::Saving(pending) => self.pending = Some(pending),
             Next::Phase(phase, reason) => self.transition(phase, reason, inbox).await,
             Next::Identified(result) => {
                 let summary = result.report.one_line();
@@ -566,6 +646,15 @@ impl<R: RobotController, S: LineSensor> Engine<R, S> {
         self.publish(inbox);
         let _ = req.reply.send(answer);
     }
+}
+
+/// The campaign's status as it may be told: a sample whose flush is pending is not counted.
+fn shown(cur: &Current, pending: &Option<Pending>) -> super::api::CampaignStatus {
+    let mut status = cur.status();
+    if pending.is_some() {
+        status.samples = status.samples.saturating_sub(1);
+    }
+    status
 }
 
 /// The key figures of the newest campaign that has a result (among the last few: a result

@@ -3,10 +3,13 @@
 //! A write fsyncs the file and its directory: a millisecond, or (on a busy or failing disk)
 //! seconds. The engine's runtime is single-threaded; a write inline would stall its heartbeat
 //! (and so the watchdog) and the answer to `abort` for that long. Awaited, so the caller still
-//! knows the file is on disk before it goes on (a sample before the next move). Reads stay
-//! inline: they do not sync and are quick.
+//! knows the file is on disk before it goes on; or started and awaited later ([`Persist::start`],
+//! a sample's journal line, flushed while the robot moves to the next pose: `pending`). Reads
+//! stay inline: they do not sync and are quick.
 
+use super::pending::Flushed;
 use crate::daemon::store::{Store, StoreError};
+use futures::FutureExt;
 
 /// A write that failed.
 #[derive(Debug, thiserror::Error)]
@@ -45,5 +48,25 @@ impl Persist {
             .await
             .map_err(|e| PersistError::Crashed(e.to_string()))?
             .map_err(PersistError::Store)
+    }
+
+    /// Starts one write on the blocking pool without waiting for it: the returned future, which
+    /// can be cloned and awaited by several parties, tells when it ended. Dropping every clone
+    /// does not cancel the write: it completes in the background.
+    pub fn start(
+        &self,
+        job: impl FnOnce(&Store) -> Result<(), StoreError> + Send + 'static,
+    ) -> Flushed {
+        let store = self.store.clone();
+        let handle = tokio::task::spawn_blocking(move || job(&store));
+        async move {
+            match handle.await {
+                Ok(Ok(())) => Ok(()),
+                Ok(Err(e)) => Err(PersistError::Store(e).to_string()),
+                Err(e) => Err(PersistError::Crashed(e.to_string()).to_string()),
+            }
+        }
+        .boxed()
+        .shared()
     }
 }

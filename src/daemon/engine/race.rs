@@ -6,16 +6,17 @@
 use super::commands;
 use super::current::Current;
 use super::error::StepError;
+use super::pending::Pending;
 use super::persist::Persist;
 use super::{Next, HEARTBEAT};
-use crate::daemon::api::{Command, EngineError, Phase, Reply, Status};
+use crate::daemon::api::{Command, EngineError, Event, Phase, Reply, Status};
 use crate::daemon::config::Settings;
 use crate::daemon::handle::Request;
 use crate::daemon::store::Store;
 use std::future::Future;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use tokio::sync::mpsc;
+use tokio::sync::{broadcast, mpsc, watch};
 
 /// What the engine can answer while a unit of work runs.
 pub(super) struct Passive<'a> {
@@ -41,9 +42,37 @@ pub(super) async fn race<T>(
     commands: &mut mpsc::Receiver<Request>,
     passive: &Passive<'_>,
 ) -> Raced<T> {
+    race_flushing(fut, commands, passive, None).await
+}
+
+/// The previous sample, flushed while the next pose's step runs (`pending`): announced here as
+/// soon as it is on disk.
+pub(super) struct Flushing<'a> {
+    pub(super) pending: &'a mut Option<Pending>,
+    pub(super) events: &'a broadcast::Sender<Event>,
+    pub(super) status: &'a watch::Sender<Status>,
+}
+
+/// [`race`], and, with `flushing`, the previous sample announced once its flush ends: the
+/// status that counts it is published, then its `Event::Sample` sent. A failed flush is left
+/// pending: the step fails on it before it appends its own line, and the engine then takes
+/// the sample back.
+pub(super) async fn race_flushing<T>(
+    fut: impl Future<Output = T>,
+    commands: &mut mpsc::Receiver<Request>,
+    passive: &Passive<'_>,
+    mut flushing: Option<Flushing<'_>>,
+) -> Raced<T> {
     tokio::pin!(fut);
     let mut beat = tokio::time::interval(HEARTBEAT);
+    // The status as announced since the step began (with the flushed sample counted).
+    let mut shown: Option<Status> = None;
+    let mut watching = flushing.as_ref().is_some_and(|f| f.pending.is_some());
     loop {
+        let flush = flushing
+            .as_ref()
+            .and_then(|f| f.pending.as_ref())
+            .map(|p| p.flushed.clone());
         tokio::select! {
             biased;
             _ = beat.tick() => { passive.heartbeat.fetch_add(1, Ordering::Relaxed); }
@@ -53,7 +82,9 @@ pub(super) async fn race<T>(
                 Some(req) if matches!(req.command, Command::Stop) => return Raced::Stop(req),
                 Some(req) => {
                     let answer = match &req.command {
-                        Command::Status => Ok(Reply::Status(passive.status.clone())),
+                        Command::Status => {
+                            Ok(Reply::Status(shown.as_ref().unwrap_or(&passive.status).clone()))
+                        }
                         Command::Result { campaign } => {
                             commands::passive_result(passive.store, campaign.clone(), None)
                         }
@@ -68,6 +99,21 @@ pub(super) async fn race<T>(
                     let _ = req.reply.send(answer);
                 }
             },
+            // Before the step: a step that waits on the same flush sees it announced.
+            flushed = async { flush?.await.ok() }, if watching => {
+                watching = false;
+                if let (Some(()), Some(f)) = (flushed, flushing.as_mut()) {
+                    if let Some(p) = f.pending.take() {
+                        let mut status = shown.take().unwrap_or_else(|| passive.status.clone());
+                        if let Some(c) = status.campaign.as_mut() {
+                            c.samples += 1;
+                        }
+                        f.status.send_replace(status.clone());
+                        shown = Some(status);
+                        let _ = f.events.send(p.event);
+                    }
+                }
+            }
             out = &mut fut => return Raced::Done(out),
         }
     }

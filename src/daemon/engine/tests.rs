@@ -9,7 +9,7 @@ use crate::core::jig::Jig;
 use crate::daemon::api::Phase;
 use crate::daemon::config::{self, Settings};
 use crate::daemon::store::{CampaignRecord, PlannedPlacement, SkippedPose};
-use crate::format::dataset::Dataset;
+use crate::format::dataset::{Dataset, SampleExtras};
 use nalgebra::Vector2;
 
 const EXAMPLE: &str = include_str!("../../../config/scpcal.toml");
@@ -140,6 +140,33 @@ fn a_generated_placement_needs_its_plan_once_its_taught_pose_is_measured() {
     assert!(!planned.needs_plan(&s), "planned already");
     let explicit = campaign("default", &[1, 1], 0, &["A-01"]);
     assert!(!explicit.needs_plan(&s), "explicit poses are never planned");
+}
+
+#[test]
+fn a_sample_whose_flush_failed_is_taken_back_and_its_pose_is_next_again() {
+    let mut cur = campaign("default", &[3], 0, &["A-01"]);
+    let sample = |id: &str| Sample {
+        id: id.into(),
+        placement: 0,
+        joints_rad: vec![0.0; 6],
+        points: [Vector2::zeros(); 5],
+    };
+    cur.push_sample(sample("A-02"), SampleExtras::default());
+    assert_eq!(
+        cur.next_pose(),
+        Some(2),
+        "A-02 counts as measured while it is flushed"
+    );
+    cur.drop_unsaved("A-01");
+    assert_eq!(
+        cur.dataset.data.samples.len(),
+        2,
+        "only the last sample is taken back"
+    );
+    cur.drop_unsaved("A-02");
+    assert_eq!(cur.next_pose(), Some(1), "A-02 is measured again");
+    assert_eq!(cur.dataset.data.samples.len(), 1);
+    assert_eq!(cur.dataset.extras.samples.len(), 1);
 }
 
 mod motion {

@@ -5,6 +5,7 @@ pub mod check_config;
 pub mod daemon_e2e;
 pub mod demo;
 pub mod faults;
+pub mod flush_in_flight;
 pub mod mock_follow;
 pub mod motion_safety;
 pub mod motion_safety_protocols;
