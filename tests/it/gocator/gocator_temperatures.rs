@@ -45,20 +45,28 @@ async fn every_campaign_sample_stores_the_drifting_gocator_temperature() {
         }
     }
     let (_, on_disk) = on_disk(&daemon.state_dir, &id);
-    let journal: Vec<f64> = on_disk
+    let stored: Vec<Option<f64>> = on_disk
         .samples
         .iter()
-        .map(|s| {
-            s.sensor_temperatures
-                .and_then(|t| t.internal_c)
-                .unwrap_or_else(|| panic!("sample {} has no temperature", s.id))
-        })
+        .map(|s| s.sensor_temperatures.and_then(|t| t.internal_c))
         .collect();
-    assert_eq!(
-        journal.len(),
-        at_event.len(),
-        "one line per reported sample"
+    assert_eq!(stored.len(), at_event.len(), "one line per reported sample");
+    // The first trigger can come before the first health message of the connection (one
+    // health period after it opens): that sample has no temperature, as the sensor had
+    // reported none; every later one has.
+    let first = stored
+        .iter()
+        .position(Option::is_some)
+        .expect("a temperature");
+    assert!(
+        first <= 1,
+        "{first} samples without a temperature: {stored:?}"
     );
+    let at_event = at_event[first..].to_vec();
+    let journal: Vec<f64> = stored[first..]
+        .iter()
+        .map(|t| t.unwrap_or_else(|| panic!("a sample without a temperature: {stored:?}")))
+        .collect();
     assert!(journal.len() >= 6, "{} samples", journal.len());
     for (k, (&stored, &then)) in journal.iter().zip(&at_event).enumerate() {
         assert!(
@@ -85,10 +93,7 @@ async fn every_campaign_sample_stores_the_drifting_gocator_temperature() {
         .iter()
         .map(|s| s.sensor_temperatures.and_then(|t| t.internal_c))
         .collect();
-    assert_eq!(
-        in_dataset,
-        journal.iter().copied().map(Some).collect::<Vec<_>>()
-    );
+    assert_eq!(in_dataset, stored);
     println!(
         "gocator: {} samples, stored temperature {:.2} -> {:.2} °C (drift {DRIFT_C_PER_MIN} °C/min)",
         journal.len(),
