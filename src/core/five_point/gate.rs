@@ -1,7 +1,7 @@
 //! The campaign's quality gate on one measurement, written once: the jig's pose from the five
 //! points (labelling unknown) within the configured tolerances, the points labelled as the jig
 //! has them. The engine (`daemon/engine/measure.rs`), `scpcal visibility` and the kinematics
-//! bench (`examples/kinematics_bench.rs`) all call [`QualityGate::check`] with the settings of
+//! bench (`examples/kinematics_bench/`) all call [`QualityGate::check`] with the settings of
 //! the configuration's `[campaign]` table, so a refusal means the same everywhere.
 //!
 //! Poses: `t_sensor_jig` maps `{J}` to `{P}`, mm and degrees, `trans-rz-ry-rx`

@@ -42,7 +42,7 @@ pub struct ViewpointRanges {
     /// of the sensor's own `string_end_margin`), and above its smallest incidence (sine).
     /// Wider than the joint-range planner's `[plan]` margins: a viewpoint lies up to tens of
     /// degrees from the taught pose, and the nominal SCP's error of a few degrees moves its
-    /// crossings by millimetres. On the whole-arm bench (`examples/kinematics_bench.rs`) the
+    /// crossings by millimetres. On the whole-arm bench (`examples/kinematics_bench/`) the
     /// joint-range margins (5 mm, 0.05, none) lost 5 to 20 % of the planned poses to the true
     /// sensor's field of view, grazing strings first; these lose none.
     pub fov_margin_mm: f64,
@@ -101,7 +101,7 @@ pub const GATE_TRIALS: usize = 8;
 /// The noise a candidate view must survive, in multiples of the sensor's: the true view differs
 /// from the predicted one (the nominal SCP is off by degrees, the jig's holes by a tenth of a
 /// millimetre), and a view the gate accepts only narrowly at the sensor's own noise is refused
-/// at the true one again and again. On the whole-arm bench (`examples/kinematics_bench.rs`,
+/// at the true one again and again. On the whole-arm bench (`examples/kinematics_bench/`,
 /// 5 cells x 42 campaigns of 6 x 15 poses, this check and the bench's measurement then still
 /// without the extraction's shape checks) factors 1, 2 and 3 left 319, 153 and 69 poses skipped
 /// after their retakes (746, 378 and 193 retakes); with them, factor 3 leaves 232 of 18,900
