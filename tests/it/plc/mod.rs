@@ -6,5 +6,9 @@ pub mod modbus_python;
 pub mod opcua;
 pub mod opcua_doc;
 #[cfg(feature = "opcua")]
+pub mod opcua_events;
+#[cfg(feature = "opcua")]
 pub mod opcua_python;
+#[cfg(feature = "opcua")]
+pub mod opcua_x509;
 pub mod plc_faults;

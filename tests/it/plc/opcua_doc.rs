@@ -8,7 +8,7 @@ use scpcal::daemon::api::Status;
 use scpcal::daemon::job::Job;
 use scpcal::daemon::plc::opcua::address_space::{self as spec, NodeValue};
 
-fn doc() -> String {
+pub fn doc() -> String {
     std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/protocol/opcua.md"))
         .expect("protocol/opcua.md")
 }

@@ -5,8 +5,10 @@
 //! state-change events, a method in the wrong state refused with `BadInvalidState`, `Start`,
 //! reacting to `waiting_for_jig` by moving the mock's jig (its control port,
 //! `protocol/mock-cell.md`) and calling `JigMoved`, `Accept`, the result read and checked
-//! here against the stored result. The state-change events are subscribed to but not yet
-//! delivered to asyncua (left open on issue 24): their count is printed, not asserted.
+//! here against the stored result; a browse path from `Objects` to a variable resolved;
+//! the state-change events, subscribed to with asyncua's default filter both at `Scpcal` and
+//! at the `Server` object, each state of the campaign once, in order, with the documented
+//! fields.
 //!
 //! Skipped, with the reason printed, when the module is absent, unless
 //! `SCPCAL_REQUIRE_ASYNCUA` is set (`.ci/run` installs it and sets that).
@@ -14,6 +16,8 @@
 use crate::harness::{config, start_cell, RobotLink};
 use crate::plc::modbus_python::control_port;
 use crate::plc::opcua::{OpcuaDaemon, PASSWORD, USER};
+use scpcal::daemon::job::{JobState, ResultCode};
+use scpcal::daemon::plc::opcua::address_space as spec;
 use scpcal::daemon::plc::opcua::settings::AnonymousAccess;
 use scpcal::daemon::store::Store;
 use std::sync::Arc;
@@ -48,6 +52,13 @@ class Watch:
     def event_notification(self, event):
         self.events.append(event)
 
+def event_line(source, e):
+    # One event as the Rust side parses it: the fields protocol/opcua.md documents.
+    return "event %s %s %s %s %s %s %s %s %s %d|%s" % (
+        source, e.State, e.StateCode, e.ResultCode, e.JobId, e.Severity, e.SourceName,
+        e.SourceNode.Identifier, e.EventType.Identifier, len(e.EventId or b""),
+        e.Message.Text)
+
 async def main():
     print("anonymous", await refused(Client(url)))
     wrong = Client(url)
@@ -69,11 +80,24 @@ async def main():
     print("browse", " ".join(names))
     job_vars = sorted([(await n.read_browse_name()).Name for n in await node("Scpcal.Job").get_children()])
     print("job_variables", " ".join(job_vars))
+    # TranslateBrowsePathsToNodeIds from the Root, through Objects (the core namespace's)
+    # into ours, down to a variable and a method.
+    for path in (["0:Objects", f"{ns}:Scpcal", f"{ns}:Job", f"{ns}:State"],
+                 ["0:Objects", f"{ns}:Scpcal", f"{ns}:Start"]):
+        target = await plc.nodes.root.get_child(path)
+        print("browse_path", "/".join(p.split(":")[1] for p in path), target.nodeid.NamespaceIndex == ns,
+              target.nodeid.Identifier)
+    print("objects_child", (await plc.nodes.objects.get_child([f"{ns}:Scpcal"])).nodeid.Identifier)
 
     watch = Watch()
     sub = await plc.create_subscription(20, watch)
     await sub.subscribe_data_change(node("Scpcal.Job.State"), queuesize=50)
+    # asyncua's default event filter: every field of the type, and the where clause
+    # `EventType InList [the type and its subtypes]`.
     await sub.subscribe_events(root, node("Scpcal.JobStateChangedEventType"), queuesize=50)
+    at_server = Watch()
+    server_sub = await plc.create_subscription(20, at_server)
+    await server_sub.subscribe_events(plc.nodes.server, node("Scpcal.JobStateChangedEventType"), queuesize=50)
 
     try:
         await root.call_method(method("Accept"))
@@ -118,22 +142,60 @@ async def main():
     print("calibration", await node("Scpcal.Calibration.Id").read_value())
     print("result_job", await node("Scpcal.Result.Campaign").read_value())
     print("age", await node("Scpcal.Calibration.AgeS").read_value())
-    # The events arrive with the next publish after the last change.
-    for _ in range(100):
-        if watch.events and getattr(watch.events[-1], "State", None) == "done":
+    # The events arrive with the next publish after the last change (a poll, 10 s at most).
+    for _ in range(200):
+        if all(w.events and getattr(w.events[-1], "State", None) == "done" for w in (watch, at_server)):
             break
         await asyncio.sleep(0.05)
     # A notification without a value (seen: None) is not a state.
     print("states", " ".join(dict.fromkeys(s for s in watch.seen if s is not None)))
     print("valueless", sum(1 for s in watch.seen if s is None))
-    # Not yet delivered to asyncua (stop 21: left open on issue 24); printed, not asserted.
-    print("events", len(watch.events))
+    for source, w in (("scpcal", watch), ("server", at_server)):
+        for e in w.events:
+            print(event_line(source, e))
     await plc.disconnect()
 
 asyncio.run(main())
 "#;
 
-fn python_has_asyncua() -> Result<(), String> {
+/// protocol/opcua.md's event sequence of a whole campaign ("Events"): (State, StateCode,
+/// ResultCode, Message) per event, the message `<state> (<result code name>)` unless the line
+/// writes it.
+fn documented_event_sequence() -> Vec<(String, u16, u16, String)> {
+    let doc = crate::plc::opcua_doc::doc();
+    let events = doc.split("### Events").nth(1).expect("an Events section");
+    let block = events.split("```text").nth(1).expect("the sequence");
+    let block = block.split("```").next().unwrap();
+    block
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let (codes, message) = match l.split_once("Message: ") {
+                Some((codes, message)) => (codes, Some(message.trim().to_string())),
+                None => (l, None),
+            };
+            let cells: Vec<&str> = codes.split_whitespace().collect();
+            let [state, state_code, result_code] = cells[..] else {
+                panic!("`{l}`: not `state code result_code`")
+            };
+            let state_code: u16 = state_code.parse().unwrap();
+            let result_code: u16 = result_code.parse().unwrap();
+            let named = JobState::ALL
+                .into_iter()
+                .find(|s| s.code() == state_code)
+                .expect("a documented state code");
+            assert_eq!(named.name(), state, "`{l}`");
+            let result = ResultCode::ALL
+                .into_iter()
+                .find(|r| r.code() == result_code)
+                .expect("a documented result code");
+            let message = message.unwrap_or_else(|| format!("{state} ({})", result.name()));
+            (state.to_string(), state_code, result_code, message)
+        })
+        .collect()
+}
+
+pub fn python_has_asyncua() -> Result<(), String> {
     let out = std::process::Command::new("python3")
         .args(["-c", "import asyncua"])
         .output()
@@ -223,10 +285,49 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
             && states.ends_with("deciding done"),
         "{states}"
     );
-    // The state-change events are not yet seen by asyncua (left open on issue 24).
-    eprintln!("events seen by asyncua: {}", field("events "));
+    // The browse paths of protocol/opcua.md ("Address space") resolve.
+    let paths: Vec<&str> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("browse_path "))
+        .collect();
+    assert_eq!(
+        paths,
+        [
+            "Objects/Scpcal/Job/State True Scpcal.Job.State",
+            "Objects/Scpcal/Start True Scpcal.Start"
+        ],
+        "{stdout}"
+    );
+    assert_eq!(field("objects_child "), "Scpcal");
 
     let job = field("job ");
+    let events_from = |source: &str| -> Vec<String> {
+        stdout
+            .lines()
+            .filter_map(|l| l.strip_prefix(&format!("event {source} ")))
+            .map(str::to_string)
+            .collect()
+    };
+    // Each state of the default campaign (3 placements) once, in order, with its codes and
+    // message, as protocol/opcua.md ("Events") lists them; the Server object's subscriber
+    // sees the same events, each once.
+    let want: Vec<String> = documented_event_sequence()
+        .iter()
+        .map(|(state, state_code, result_code, message)| {
+            format!(
+                "{state} {state_code} {result_code} {job} {} Scpcal Scpcal {} 16|{message}",
+                if state == "error" || state == "aborted" {
+                    600
+                } else {
+                    100
+                },
+                spec::EVENT_TYPE,
+            )
+        })
+        .collect();
+    assert_eq!(want.len(), 8, "{want:?}");
+    assert_eq!(events_from("scpcal"), want, "{stdout}");
+    assert_eq!(events_from("server"), want, "{stdout}");
     assert_eq!(field("result_job "), job);
     let store = Store::open(&daemon.state_dir).unwrap();
     assert_eq!(store.campaign_ids().unwrap(), vec![job.clone()], "one job");

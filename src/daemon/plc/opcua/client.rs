@@ -1,7 +1,7 @@
 //! The PLC's end of the OPC UA address space (`protocol/opcua.md`), on `async-opcua`'s
 //! client: connect with a user, read the job's variables by node id, call the methods.
 //! `scpcal demo --via opcua` drives its campaign with it; the independent check is the
-//! Python `asyncua` client (`tests/it/opcua_python.rs`).
+//! Python `asyncua` client (`tests/it/plc/opcua_python.rs`).
 //!
 //! Security policy `None` only: the demo and the tests run on loopback, where the server
 //! offers it when `allow_security_none` is set.
@@ -134,6 +134,12 @@ impl JobSession {
             event_loop,
             namespace: u16::try_from(namespace).map_err(|_| OpcuaClientError::NoNamespace)?,
         })
+    }
+
+    /// The `async-opcua` session itself, for what this client does not wrap (the tests'
+    /// event subscriptions).
+    pub fn ua_session(&self) -> &Arc<Session> {
+        &self.session
     }
 
     pub fn node(&self, id: &str) -> NodeId {

@@ -162,9 +162,11 @@ impl InMemoryNodeManagerImpl for ScpcalNodes {
             .event_notifier(EventNotifier::SUBSCRIBE_TO_EVENTS)
             .insert(address_space);
         for object in spec::OBJECTS {
+            // In our namespace like every other browse name, so that a browse path
+            // (`<ns>:Scpcal/<ns>:Job/<ns>:State`) resolves as the document writes it.
             ObjectBuilder::new(
                 &id(object),
-                spec::browse_name(object),
+                name(spec::browse_name(object)),
                 spec::browse_name(object),
             )
             .component_of(root.clone())

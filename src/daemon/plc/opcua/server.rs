@@ -21,7 +21,7 @@ use opcua::server::node_manager::memory::InMemoryNodeManagerBuilder;
 use opcua::server::{ServerBuilder, ServerEndpoint, ANONYMOUS_USER_TOKEN_ID};
 use opcua::types::{
     AttributeId, ByteString, DataValue, DateTime, LocalizedText, MessageSecurityMode, NumericRange,
-    ObjectId, ObjectTypeId, QualifiedName, UAString, Variant,
+    ObjectTypeId, QualifiedName, UAString, Variant,
 };
 use std::collections::HashMap;
 use std::future::Future;
@@ -196,14 +196,10 @@ async fn publish(
                 events += 1;
                 let event = JobStateChanged::new(&job, nodes.namespace_index(), events);
                 let root = nodes.node_id(spec::ROOT);
-                let server = ObjectId::Server.into();
-                subscriptions.notify_events(
-                    [
-                        (&event as &dyn Event, &root),
-                        (&event as &dyn Event, &server),
-                    ]
-                    .into_iter(),
-                );
+                // Raised at `Scpcal` only: async-opcua hands an event of any source to the
+                // `Server` object's subscribers too (`SubscriptionEventNotifier::notify_for`),
+                // so raising it at `Server` as well sent those subscribers every event twice.
+                subscriptions.notify_events([(&event as &dyn Event, &root)].into_iter());
             }
             last_state = Some(state);
         }
