@@ -1,9 +1,10 @@
 //! The state-change events (`protocol/opcua.md`, "Events") with `async-opcua`'s own client:
-//! the two where clauses a client names an event type with, `OfType` and `EventType InList`
-//! (the one asyncua sends, `opcua_python.rs`), each deliver every state change of a job once,
-//! in order, with the event type's own fields selected by that type and `Severity`, to an
-//! anonymous session (it may subscribe, not call). (Before the patch of
-//! `vendor/async-opcua-nodes`, `InList` matched no event.)
+//! an `OfType` where clause and an empty one each deliver every state change of a job once, in
+//! order, with the event type's own fields selected by that type and `Severity`, to an
+//! anonymous session (it may subscribe, not call). An `EventType InList` clause (asyncua's
+//! default) still delivers none: async-opcua 0.19 compares no NodeIds in a where clause
+//! (`protocol/opcua.md`, "Events"). When that assertion fails after an upgrade, the defect is
+//! fixed upstream: drop the paragraph in the document and turn the assertion around.
 
 use crate::harness::{config, start_cell, RobotLink, PATIENCE};
 use crate::plc::opcua::{OpcuaDaemon, PASSWORD, USER};
@@ -20,6 +21,7 @@ use tokio::sync::mpsc;
 
 const OF_TYPE: u32 = 1;
 const IN_LIST: u32 = 2;
+const NO_WHERE: u32 = 3;
 
 fn field(type_id: &NodeId, namespace: u16, name: &str) -> SimpleAttributeOperand {
     SimpleAttributeOperand {
@@ -63,7 +65,7 @@ struct Seen {
 }
 
 impl Seen {
-    /// Waits until both items have seen an event with `State == state`.
+    /// Waits until the `OfType` and the unfiltered items have seen an event with `State == state`.
     async fn until_both_saw(&mut self, state: &str) {
         let saw = |by_item: &[(u32, Vec<Variant>)], handle: u32| {
             by_item.iter().any(|(h, fields)| {
@@ -72,7 +74,7 @@ impl Seen {
             })
         };
         tokio::time::timeout(PATIENCE, async {
-            while !(saw(&self.by_item, OF_TYPE) && saw(&self.by_item, IN_LIST)) {
+            while !(saw(&self.by_item, OF_TYPE) && saw(&self.by_item, NO_WHERE)) {
                 let event = self.events.recv().await.expect("the subscription lives");
                 self.by_item.push(event);
             }
@@ -98,7 +100,7 @@ impl Seen {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn of_type_and_in_list_filters_each_deliver_every_state_change() {
+async fn of_type_and_empty_where_clauses_deliver_every_state_change_in_list_none() {
     let cell = start_cell(3000.0, false).await;
     let dir = tempfile::tempdir().unwrap();
     let daemon = OpcuaDaemon::start(
@@ -150,6 +152,12 @@ async fn of_type_and_in_list_filters_each_deliver_every_state_change() {
                 ),
                 item(
                     watcher.node(spec::ROOT),
+                    NO_WHERE,
+                    select.clone(),
+                    ContentFilter::default(),
+                ),
+                item(
+                    watcher.node(spec::ROOT),
                     IN_LIST,
                     select,
                     ContentFilterBuilder::new()
@@ -180,7 +188,14 @@ async fn of_type_and_in_list_filters_each_deliver_every_state_change() {
     // State, StateCode, ResultCode, Severity (600 for aborted and error).
     let want = ["preparing 1 1 100", "running 2 1 100", "aborted 7 30 600"];
     assert_eq!(seen.states(OF_TYPE), want, "{:?}", seen.by_item);
-    assert_eq!(seen.states(IN_LIST), want, "{:?}", seen.by_item);
+    assert_eq!(seen.states(NO_WHERE), want, "{:?}", seen.by_item);
+    // Events of one subscription go out in the same publish response, so by now an `InList`
+    // item that matched would have had its `aborted` too.
+    assert_eq!(
+        seen.states(IN_LIST),
+        Vec::<String>::new(),
+        "async-opcua now matches NodeIds in a where clause: update protocol/opcua.md"
+    );
     for (_, fields) in &seen.by_item {
         assert_eq!(
             fields.first(),

@@ -92,12 +92,15 @@ async def main():
     watch = Watch()
     sub = await plc.create_subscription(20, watch)
     await sub.subscribe_data_change(node("Scpcal.Job.State"), queuesize=50)
-    # asyncua's default event filter: every field of the type, and the where clause
-    # `EventType InList [the type and its subtypes]`.
-    await sub.subscribe_events(root, node("Scpcal.JobStateChangedEventType"), queuesize=50)
+    # Every field of the type, without asyncua's default where clause `EventType InList
+    # [the type and its subtypes]`, which async-opcua 0.19 never matches (protocol/opcua.md,
+    # "Events": it compares no NodeIds in a where clause).
+    await sub.subscribe_events(root, node("Scpcal.JobStateChangedEventType"), queuesize=50,
+                               where_clause_generation=False)
     at_server = Watch()
     server_sub = await plc.create_subscription(20, at_server)
-    await server_sub.subscribe_events(plc.nodes.server, node("Scpcal.JobStateChangedEventType"), queuesize=50)
+    await server_sub.subscribe_events(plc.nodes.server, node("Scpcal.JobStateChangedEventType"), queuesize=50,
+                                      where_clause_generation=False)
 
     try:
         await root.call_method(method("Accept"))
