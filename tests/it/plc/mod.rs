@@ -7,5 +7,9 @@ pub mod modbus_unattended;
 pub mod opcua;
 pub mod opcua_doc;
 #[cfg(feature = "opcua")]
+pub mod opcua_events;
+#[cfg(feature = "opcua")]
 pub mod opcua_python;
+#[cfg(feature = "opcua")]
+pub mod opcua_x509;
 pub mod plc_faults;
