@@ -51,16 +51,17 @@ async fn every_campaign_sample_stores_the_drifting_gocator_temperature() {
         .map(|s| s.sensor_temperatures.and_then(|t| t.internal_c))
         .collect();
     assert_eq!(stored.len(), at_event.len(), "one line per reported sample");
-    // The first trigger can come before the first health message of the connection (one
-    // health period after it opens): that sample has no temperature, as the sensor had
-    // reported none; every later one has.
+    // The first triggers can come before the connection's first health message (one health
+    // period after it opens; with the mock's zero motion time, two triggers fitted in it under
+    // load): those samples have no temperature, as the sensor had reported none. Once one
+    // has a temperature, every later one must have.
     let first = stored
         .iter()
         .position(Option::is_some)
         .expect("a temperature");
     assert!(
-        first <= 1,
-        "{first} samples without a temperature: {stored:?}"
+        stored[first..].iter().all(Option::is_some),
+        "a sample without a temperature after one with: {stored:?}"
     );
     let at_event = at_event[first..].to_vec();
     let journal: Vec<f64> = stored[first..]

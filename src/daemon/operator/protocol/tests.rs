@@ -38,6 +38,8 @@ fn every_command_name_parses_with_its_fields() {
         },
         Command::Verify,
         Command::Check,
+        Command::Unattended { allow: true },
+        Command::Unattended { allow: false },
     ];
     let mut names: Vec<&str> = commands.iter().map(Command::name).collect();
     names.dedup();
