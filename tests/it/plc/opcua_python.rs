@@ -264,10 +264,15 @@ async fn asyncua_runs_a_campaign_as_a_plc_would() {
     assert_eq!(field("anonymous "), "BadIdentityTokenInvalid");
     assert!(field("objects ").contains("Scpcal"), "{stdout}");
     assert_eq!(field("wrong_password "), "BadUserAccessDenied");
-    assert_eq!(
-        field("browse "),
-        "Abort Accept Calibration JigMoved Job Reject Result Resume Start Stop Verification Verify"
-    );
+    // Scpcal's children as asyncua browsed them (sorted, as Python sorts ASCII): every method
+    // and grouping object of the documented address space, nothing else.
+    let mut children: Vec<&str> = spec::METHODS
+        .iter()
+        .map(|m| spec::browse_name(m.node_id))
+        .chain(spec::OBJECTS.iter().map(|o| spec::browse_name(o)))
+        .collect();
+    children.sort_unstable();
+    assert_eq!(field("browse "), children.join(" "));
     assert!(
         field("job_variables ").contains("NextPlacement"),
         "{stdout}"
