@@ -18,7 +18,7 @@ use scpcal::devices::robot::config::{LinkConfig, RobotLinkConfig, SettleConfig};
 use scpcal::devices::robot::kuka::{KukaEkiLink, KukaKvpLink};
 use scpcal::devices::robot::simple_message::{Profile, SimpleMessageLink};
 use scpcal::devices::robot::{
-    AnyRobot, Backoff, MotionLimits, MoveTarget, RobotError, UrLinkConfig,
+    AnyRobot, Backoff, ControllerState, MotionLimits, MoveTarget, RobotError, UrLinkConfig,
 };
 use scpcal::mock::kuka::{MockKuka, MockKukaConfig};
 use scpcal::mock::robot::{MockRobot, MockRobotConfig, MockRobotState};
@@ -106,6 +106,16 @@ impl Blocker {
             Blocker::ServoOff => s.servo_on = false,
             Blocker::Fault => s.fault_code = 1003,
             Blocker::AlreadyMoving => s.start_hunting(tokio::time::Instant::now()),
+        }
+    }
+
+    /// Whether the controller's reported state shows this blocker.
+    fn seen_in(self, s: &ControllerState) -> bool {
+        match self {
+            Blocker::Estop => s.estop,
+            Blocker::ServoOff => !s.servo_on,
+            Blocker::Fault => s.fault_code != 0,
+            Blocker::AlreadyMoving => s.in_motion,
         }
     }
 
@@ -377,6 +387,33 @@ async fn until(
     Ok(())
 }
 
+/// Waits until the link reports (`state()`) whether `blocker` is on. The guard judges a move
+/// by the controller's last reported state: over a streamed state (simple_message's
+/// robot_status, RTDE) a change reaches it one state period after the controller made it, so
+/// a move tried inside that period is the controller's to refuse, not the guard's. Under CI's
+/// load that period was long enough for the ABB case to try its move before the e-stop was
+/// reported.
+async fn until_reported(
+    guard: &mut AnyRobot,
+    blocker: Blocker,
+    on: bool,
+) -> Result<(), TestCaseError> {
+    let give_up = tokio::time::Instant::now() + PATIENCE;
+    loop {
+        if let Ok(state) = guard.state().await {
+            if blocker.seen_in(&state) == on {
+                return Ok(());
+            }
+        }
+        if tokio::time::Instant::now() > give_up {
+            return Err(TestCaseError::fail(format!(
+                "{blocker:?} (on: {on}) not reported within {PATIENCE:?}"
+            )));
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+}
+
 /// What the cases of one protocol did, summed (printed with the counts).
 #[derive(Default)]
 struct Tally {
@@ -458,6 +495,7 @@ async fn run_case(
             Step::Blocked { blocker, target } => {
                 prop_assert!(limits.check(target).is_ok());
                 robot.with_state(|s| blocker.apply(s));
+                until_reported(&mut guard, *blocker, true).await?;
                 let before = moves(&robot);
                 let sent = guard.move_to(target).await;
                 prop_assert!(
@@ -469,6 +507,7 @@ async fn run_case(
                 );
                 prop_assert_eq!(moves(&robot), before, "{:?}: {:?}", protocol, blocker);
                 robot.with_state(|s| blocker.clear(s));
+                until_reported(&mut guard, *blocker, false).await?;
                 tally.blocked.fetch_add(1, Ordering::Relaxed);
             }
         }
